@@ -1,0 +1,334 @@
+"""Validated configuration of the robot and of the controller, loaded from YAML.
+
+Two documents drive everything:
+
+* a **robot config** (``configs/robots/*.yaml``): the two-mass parameters of equations (1)–(7), the
+  wheels and support triangle, the tilt axes with their distance ``d`` and the base limits;
+* a **controller config** (``configs/controllers/*.yaml``): horizon, sampling and re-solve periods,
+  the weights of each MPC, the supervisor thresholds and the QP solver.
+
+Each option is documented where it is defined (the ``description`` of its field). Unknown keys,
+wrong types and out-of-range values are rejected with :class:`~toolbox.exceptions.ConfigError`, whose
+message is one line naming the file, the field path and the allowed range.
+
+Frames and units: SI throughout (m, kg, s, rad). The *base frame* has x forward, y left, z up and its
+origin at the ground projection of the mobile-base CoM ``b``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .exceptions import ConfigError
+
+AXIS_NAMES: tuple[str, ...] = ("front", "left", "right")
+"""Names of the three tilt axes (edges of the support triangle)."""
+
+PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+
+
+class _Strict(BaseModel):
+    """Base of every config section: unknown keys are errors, values are validated on assignment."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+# --------------------------------------------------------------------------------------------------
+# Robot
+# --------------------------------------------------------------------------------------------------
+
+
+class PointMass(_Strict):
+    """One of the two bodies of the reduced model."""
+
+    mass: float = Field(gt=0.0, le=1000.0, description="Mass in kg.")
+    com_height: float = Field(
+        gt=0.0, le=5.0, description="Height of the CoM above the ground when not tilting, m."
+    )
+
+
+class Wheels(_Strict):
+    """The three omniwheels. Positions are the ground contact points in the base frame."""
+
+    radius: float = Field(gt=0.0, le=1.0, description="Wheel radius, m.")
+    positions: dict[str, tuple[float, float]] = Field(
+        description="Contact point (x, y) of each wheel in the base frame, m. Exactly three wheels."
+    )
+
+    @model_validator(mode="after")
+    def _three_wheels(self) -> Wheels:
+        if len(self.positions) != 3:
+            raise ValueError(f"wheels.positions must name exactly 3 wheels, got {len(self.positions)}")
+        (ax, ay), (bx, by), (cx, cy) = self.positions.values()
+        area = 0.5 * abs((bx - ax) * (cy - ay) - (cx - ax) * (by - ay))
+        if area < 1e-4:
+            raise ValueError(f"wheels.positions are (nearly) collinear: triangle area {area:.2e} m^2 < 1e-4")
+        return self
+
+
+class TiltAxis(_Strict):
+    """An edge of the support triangle about which the base can tilt."""
+
+    wheels: tuple[str, str] = Field(description="The two wheels that stay on the ground.")
+    d: float = Field(
+        gt=0.0,
+        le=1.0,
+        description="Distance from the base CoM projection to the axis, m (equation (6)). Checked "
+        "against the wheel geometry to 1 mm.",
+    )
+
+
+class BaseLimits(_Strict):
+    """Actuation limits of the mobile base and reach of the upper body (constraints (25), (26))."""
+
+    base_velocity: float = Field(gt=0.0, le=20.0, description="|ḃ| per horizontal axis, m/s.")
+    base_acceleration: float = Field(gt=0.0, le=100.0, description="|b̈| per horizontal axis, m/s².")
+    base_jerk: float | None = Field(
+        default=None, gt=0.0, description="|b⃛| per horizontal axis, m/s³; null for no bound."
+    )
+    upper_body_reach: tuple[PositiveFloat, PositiveFloat] = Field(
+        description="Half-widths (x, y) of the box, in the base frame, that holds c − b (the upper-body "
+        "CoM relative to the base CoM), m: the joint limits of the upper body (k_max)."
+    )
+
+
+class RobotConfig(_Strict):
+    """Parameters of the robot used by the reduced models (1)–(7) and by the MPCs."""
+
+    name: str = Field(min_length=1, description="Robot name, used in reports.")
+    gravity: float = Field(default=9.81, gt=0.0, le=100.0, description="Gravity acceleration g, m/s².")
+    base: PointMass = Field(description="Mobile base: mass m_b and CoM height l.")
+    upper_body: PointMass = Field(description="Upper body: mass m_c and CoM height h.")
+    wheels: Wheels
+    support_margin: float = Field(
+        default=0.01,
+        ge=0.0,
+        le=0.2,
+        description="Distance by which the support triangle is shrunk for the CoP constraint, m.",
+    )
+    tilt_axes: dict[Literal["front", "left", "right"], TiltAxis] = Field(
+        description="The three edges of the support triangle: 'front', 'left', 'right'."
+    )
+    limits: BaseLimits
+
+    @model_validator(mode="after")
+    def _axes_match_geometry(self) -> RobotConfig:
+        missing = [a for a in AXIS_NAMES if a not in self.tilt_axes]
+        if missing:
+            raise ValueError(f"tilt_axes must define {list(AXIS_NAMES)}, missing {missing}")
+        pos = self.wheels.positions
+        for name, axis in self.tilt_axes.items():
+            for w in axis.wheels:
+                if w not in pos:
+                    raise ValueError(f"tilt_axes.{name}.wheels names unknown wheel '{w}' (known: {list(pos)})")
+            if axis.wheels[0] == axis.wheels[1]:
+                raise ValueError(f"tilt_axes.{name}.wheels must name two different wheels")
+            (x1, y1), (x2, y2) = pos[axis.wheels[0]], pos[axis.wheels[1]]
+            d_geom = abs(x1 * y2 - x2 * y1) / math.hypot(x2 - x1, y2 - y1)
+            if abs(d_geom - axis.d) > 1e-3:
+                raise ValueError(
+                    f"tilt_axes.{name}.d = {axis.d} m differs from the wheel geometry ({d_geom:.4f} m) "
+                    "by more than 0.001 m"
+                )
+        edges = {frozenset(a.wheels) for a in self.tilt_axes.values()}
+        if len(edges) != 3:
+            raise ValueError("tilt_axes must be the three distinct edges of the support triangle")
+        # the base CoM must lie strictly inside the support triangle, else the model makes no sense
+        if min(a.d for a in self.tilt_axes.values()) <= self.support_margin:
+            raise ValueError("support_margin must be smaller than every tilt axis distance d")
+        return self
+
+
+# --------------------------------------------------------------------------------------------------
+# Controller
+# --------------------------------------------------------------------------------------------------
+
+
+class NoTiltWeights(_Strict):
+    """Weights of the no-tilt MPC of reference [1] (all terms ½‖·‖²)."""
+
+    base_velocity: NonNegativeFloat = Field(description="Tracking of the base velocity reference.")
+    base_position: NonNegativeFloat = Field(description="Tracking of the base position reference.")
+    cop_centring: NonNegativeFloat = Field(description="CoP relative to the base CoM, toward 0.")
+    upper_body_centring: NonNegativeFloat = Field(description="Upper-body CoM over the base CoM.")
+    jerk: PositiveFloat = Field(description="Regularisation of all jerks (must be > 0: strictly convex QP).")
+
+
+class TiltWeights(_Strict):
+    """Weights w₁, w₂, w₃ of the tilt MPC objective (22)–(24)."""
+
+    tilt_angle: NonNegativeFloat = Field(description="w₁, on O₁ = ½‖Ψ‖².")
+    tilt_rate: NonNegativeFloat = Field(description="w₂, on O₂ = ½‖Ψ̇‖².")
+    jerk: PositiveFloat = Field(description="w₃, on O₃ = ½‖B⃛‖² + ½‖C⃛‖² (must be > 0).")
+
+
+class LandingWeights(_Strict):
+    """Weights of the landing MPC: the no-tilt MPC with its tracking terms at zero (section V-A)."""
+
+    cop_centring: NonNegativeFloat
+    upper_body_centring: NonNegativeFloat
+    jerk: PositiveFloat
+
+
+class NoTiltSection(_Strict):
+    """Options of the no-tilt MPC."""
+
+    weights: NoTiltWeights
+
+
+class TiltSection(_Strict):
+    """Options of the tilt MPC."""
+
+    weights: TiltWeights
+
+
+class LandingSection(_Strict):
+    """Options of the landing MPC."""
+
+    weights: LandingWeights
+
+
+class SupervisorConfig(_Strict):
+    """Thresholds of the supervisor of Fig. 4 (used by the closed-loop controller)."""
+
+    enabled: bool = Field(
+        default=True,
+        description="false keeps only the no-tilt MPC of reference [1] (the baseline controller).",
+    )
+    psi_dot_direct: PositiveFloat = Field(description="ψ̇_l: above this tilt rate go straight to tilt, rad/s.")
+    psi_dot_impact_limit: PositiveFloat = Field(description="ψ̇_lim: largest safe touchdown rate, rad/s.")
+    tilt_detection_angle: PositiveFloat = Field(description="ψ above which a tilt is detected, rad.")
+    tilt_detection_rate: PositiveFloat = Field(description="ψ̇ above which a tilt is detected, rad/s.")
+    landed_angle: PositiveFloat = Field(description="ψ below which the base counts as on three wheels, rad.")
+    settle_time: NonNegativeFloat = Field(
+        description="Time on three wheels before landing returns to no tilt, s."
+    )
+    fallen_angle: PositiveFloat = Field(description="ψ beyond which the robot is declared fallen, rad.")
+    impact_estimator: Literal["paper", "exact_rotation"] = Field(
+        default="paper", description="'paper': (28)–(31); 'exact_rotation': from the exact model (3)."
+    )
+
+
+class SolverConfig(_Strict):
+    """QP solver and its tolerances."""
+
+    backend: Literal["daqp", "clarabel", "qpoases"] = Field(
+        default="daqp",
+        description="'daqp' (dual active set through CasADi, the fast default), 'clarabel' (interior "
+        "point, called directly, the reference), 'qpoases' (active set through CasADi, a cross-check).",
+    )
+    primal_tolerance: float = Field(default=1e-9, gt=0.0, le=1e-3, description="Primal feasibility tolerance.")
+    dual_tolerance: float = Field(default=1e-12, gt=0.0, le=1e-3, description="Dual feasibility tolerance.")
+    max_iterations: int = Field(default=1000, ge=10, le=100000, description="Iteration limit per solve.")
+    feasibility_check: float = Field(
+        default=1e-6,
+        gt=0.0,
+        le=1e-2,
+        description="Largest constraint violation (constraint units) accepted from any backend before "
+        "the solve is treated as failed.",
+    )
+    soft_constraint_weight: float = Field(
+        default=1e6,
+        gt=0.0,
+        description="Weight of the squared slacks of the soft fallback problem (CoP, reach and Ψ ≥ 0 "
+        "constraints); a linear term of the same weight makes the relaxation exact when feasible.",
+    )
+    max_condition_number: float = Field(
+        default=1e9,
+        gt=1.0,
+        description="Largest accepted condition number of the tilt matrix of (16); larger (N, T) pairs "
+        "are refused because its inverse amplifies rounding errors.",
+    )
+
+
+class ControllerConfig(_Strict):
+    """Horizon, periods, weights, supervisor thresholds and solver of the MPC controller."""
+
+    horizon: int = Field(ge=2, le=100, description="N, number of samples in the horizon.")
+    sampling_period: float = Field(gt=0.0, le=2.0, description="T, sampling period of the MPC, s.")
+    resolve_period: float = Field(
+        gt=0.0, le=1.0, description="Control period: the MPC is re-solved this often, s (≤ T)."
+    )
+    no_tilt: NoTiltSection
+    tilt: TiltSection
+    landing: LandingSection
+    supervisor: SupervisorConfig
+    solver: SolverConfig = Field(default_factory=SolverConfig)
+
+    @model_validator(mode="after")
+    def _periods(self) -> ControllerConfig:
+        if self.resolve_period > self.sampling_period:
+            raise ValueError(
+                f"resolve_period = {self.resolve_period} s must be ≤ sampling_period = {self.sampling_period} s"
+            )
+        return self
+
+
+# --------------------------------------------------------------------------------------------------
+# Loading
+# --------------------------------------------------------------------------------------------------
+
+
+def _format_validation_error(source: str, err: ValidationError) -> str:
+    """One line: the file, the first offending field path, the message (which states the range)."""
+    errors = err.errors(include_url=False)
+    first = errors[0]
+    loc = ".".join(str(p) for p in first["loc"])
+    msg = first["msg"].removeprefix("Value error, ")
+    got = ""
+    if first["type"] not in ("missing", "value_error") and "input" in first:
+        value = first["input"]
+        if not isinstance(value, dict | list):
+            got = f" (got {value!r})"
+    if first["type"] == "extra_forbidden":
+        msg = "unknown key"
+    field = f"field '{loc}': " if loc else ""
+    more = f" [and {len(errors) - 1} more error(s)]" if len(errors) > 1 else ""
+    return f"{source}: {field}{msg}{got}{more}"
+
+
+def _read_yaml(path: str | Path) -> dict[str, Any]:
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"{p}: config file not found")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{p}: not valid YAML{where}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: top level must be a mapping of keys to values")
+    return data
+
+
+def parse_robot(data: dict[str, Any], source: str = "robot config") -> RobotConfig:
+    """Validate a robot config given as a dict."""
+    try:
+        return RobotConfig.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_format_validation_error(source, err)) from None
+
+
+def parse_controller(data: dict[str, Any], source: str = "controller config") -> ControllerConfig:
+    """Validate a controller config given as a dict."""
+    try:
+        return ControllerConfig.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_format_validation_error(source, err)) from None
+
+
+def load_robot(path: str | Path) -> RobotConfig:
+    """Load and validate ``configs/robots/*.yaml``."""
+    return parse_robot(_read_yaml(path), str(path))
+
+
+def load_controller(path: str | Path) -> ControllerConfig:
+    """Load and validate ``configs/controllers/*.yaml``."""
+    return parse_controller(_read_yaml(path), str(path))

@@ -1,0 +1,51 @@
+"""Symbolic motion over the horizon, shared by the three MPCs.
+
+:class:`AxisMotion` is the prediction (9)–(11) of one CoM along one axis driven by N jerk symbols;
+the MPC modules combine these into objectives and constraints. Nothing here depends on the mode.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..prediction import PredictionMatrices
+
+
+@dataclass
+class AxisMotion:
+    """Position, velocity and acceleration at samples 1..N of one CoM along one axis (SX, N × 1)."""
+
+    jerk: ca.SX
+    pos: ca.SX
+    vel: ca.SX
+    acc: ca.SX
+
+    @classmethod
+    def predict(cls, pm: PredictionMatrices, jerk: ca.SX, x0: ca.SX) -> AxisMotion:
+        """``X = U @ jerk + S @ x0`` for position, velocity and acceleration (equations (9)–(11))."""
+        return cls(
+            jerk=jerk,
+            pos=ca.mtimes(ca.DM(pm.U_pos), jerk) + ca.mtimes(ca.DM(pm.S_pos), x0),
+            vel=ca.mtimes(ca.DM(pm.U_vel), jerk) + ca.mtimes(ca.DM(pm.S_vel), x0),
+            acc=ca.mtimes(ca.DM(pm.U_acc), jerk) + ca.mtimes(ca.DM(pm.S_acc), x0),
+        )
+
+
+def sample_times(N: int, T: float) -> np.ndarray:
+    """Times of samples 1..N after the measurement, s."""
+    return T * np.arange(1, N + 1)
+
+
+def rotate_to_frame(angle, x, y):
+    """Components along a frame rotated by ``angle`` (rad) of the world vector (x, y)."""
+    c, s = ca.cos(angle), ca.sin(angle)
+    return c * x + s * y, -s * x + c * y
+
+
+def rotate_from_frame(angle, u, v):
+    """World components of the vector (u, v) given in a frame rotated by ``angle``."""
+    c, s = ca.cos(angle), ca.sin(angle)
+    return c * u - s * v, s * u + c * v

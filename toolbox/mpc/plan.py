@@ -1,0 +1,84 @@
+"""The result of one MPC solve: the optimal jerks, the predicted trajectories and how they were got.
+
+Fallbacks, in the order the solver layer tries them:
+
+* ``"none"``: the QP was solved as posed;
+* ``"soft"``: the hard QP failed; its soft version (slacks on the CoP, reach and Ψ ≥ 0 constraints,
+  heavily weighted) was solved instead;
+* ``"previous_plan"``: both failed; the previous plan of the same MPC, shifted by one sample (its last
+  jerk repeated as zero), re-predicted from the current state;
+* ``"zero_jerk"``: both failed and there was no previous plan: zero jerks from the current state.
+
+Whatever the fallback, every number in a plan is finite.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+FALLBACKS = ("none", "soft", "previous_plan", "zero_jerk")
+
+
+@dataclass
+class Plan:
+    """One MPC solution.
+
+    Attributes:
+        mode: 'no_tilt', 'tilt' or 'landing'.
+        axis: tilt axis name for tilt and landing, else None.
+        frame_angle: world angle of the x axis of the MPC's frame, rad (0 for no-tilt and landing,
+            the tilt direction for tilt).
+        status: what the solver said of the hard QP: 'optimal', 'infeasible', 'max_iterations',
+            'numerical_error', 'constraint_violation' or 'failed'.
+        fallback: one of :data:`FALLBACKS`.
+        solver: backend name.
+        solve_time_s: wall time of the whole solve (parameters in, plan out, fallbacks included), s.
+        decision: the decision vector (jerks) actually used, m/s³.
+        trajectories: named predictions over the horizon (samples 1..N): ``jerk_b``, ``jerk_c``,
+            ``b_pos``, ``b_vel``, ``b_acc``, ``c_pos``, ``c_vel``, ``c_acc`` and, by mode, ``cop``,
+            ``cop_base_frame`` (no-tilt, landing) or ``psi``, ``psi_dot``, ``psi_ddot`` (tilt).
+            Shapes (N, 2) for x/y (world frame) and (N,) along the tilt direction.
+        violation: largest constraint violation of the *hard* constraints by this plan.
+        sampling_period: T of the plan, s.
+    """
+
+    mode: str
+    axis: str | None
+    frame_angle: float
+    status: str
+    fallback: str
+    solver: str
+    solve_time_s: float
+    decision: np.ndarray
+    trajectories: dict[str, np.ndarray] = field(repr=False)
+    violation: float = 0.0
+    sampling_period: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        """True when the QP was solved as posed (no fallback)."""
+        return self.fallback == "none"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict: scalars and trajectories as (nested) lists."""
+        d: dict[str, Any] = {
+            "mode": self.mode,
+            "axis": self.axis,
+            "frame_angle": self.frame_angle,
+            "status": self.status,
+            "fallback": self.fallback,
+            "solver": self.solver,
+            "solve_time_s": self.solve_time_s,
+            "sampling_period": self.sampling_period,
+            "violation": self.violation,
+        }
+        for k, v in self.trajectories.items():
+            d[k] = _axes(v) if v.ndim == 2 else v.tolist()
+        return d
+
+
+def _axes(a: np.ndarray) -> dict[str, list[float]]:
+    return {"x": a[:, 0].tolist(), "y": a[:, 1].tolist()}

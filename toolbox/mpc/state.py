@@ -1,0 +1,170 @@
+"""Measured state, references, and the parameter vector shared by every MPC.
+
+Conventions (SI units, world frame unless stated):
+
+* ``b``, ``c``: base and upper-body CoMs, arrays of shape (2, 3): rows x, y; columns position,
+  velocity, acceleration. When the robot tilts they are the **"bar" positions** of the paper (where
+  the CoMs would be if the base had not tilted), which is what the tilt MPC of (5)–(21) uses.
+* ``psi``: tilt angle, rate, acceleration (rad, rad/s, rad/s²) about the active tilt axis, ψ ≥ 0.
+* ``yaw``, ``yaw_rate``: heading of the base frame in the world, rad and rad/s; the yaw over the
+  horizon is predicted as ``yaw + yaw_rate · t`` (a known input, so every constraint stays linear).
+* references: base velocity and position in the world frame; CoP and upper-body offsets relative
+  to the base CoM in the *base* frame (usually zero).
+
+Every MPC takes the same parameter vector (:data:`PARAMETER_LAYOUT`), so a controller packs the
+state once whatever the mode.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..exceptions import StateError
+
+PARAMETER_LAYOUT: dict[str, int] = {
+    "b": 6,  # [x, ẋ, ẍ, y, ẏ, ÿ] of the base CoM
+    "c": 6,  # same for the upper-body CoM
+    "psi": 3,  # [ψ, ψ̇, ψ̈]
+    "yaw": 1,
+    "yaw_rate": 1,
+    "base_velocity_ref": 2,
+    "base_position_ref": 2,
+    "cop_offset_ref": 2,
+    "upper_body_offset_ref": 2,
+}
+N_PARAMETERS = sum(PARAMETER_LAYOUT.values())
+
+
+def parameter_symbols() -> tuple[ca.SX, dict[str, ca.SX]]:
+    """One SX vector ``p`` for :data:`PARAMETER_LAYOUT` and a dict of its named slices."""
+    p = ca.SX.sym("p", N_PARAMETERS)
+    parts, k = {}, 0
+    for name, n in PARAMETER_LAYOUT.items():
+        parts[name] = p[k : k + n]
+        k += n
+    return p, parts
+
+
+@dataclass
+class References:
+    """References of the no-tilt MPC (world frame unless stated).
+
+    Attributes:
+        base_velocity: (vx, vy) m/s.
+        base_position: (x, y) m at the current time; the position reference over the horizon moves
+            with ``base_velocity``. ``None``: the current base position.
+        cop_offset: CoP minus base CoM, base frame, m.
+        upper_body_offset: upper-body CoM minus base CoM, base frame, m.
+    """
+
+    base_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    base_position: np.ndarray | None = None
+    cop_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    upper_body_offset: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+
+@dataclass
+class MpcState:
+    """The measured state an MPC starts from; see the module docstring for frames and units."""
+
+    b: np.ndarray
+    c: np.ndarray
+    psi: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    yaw: float = 0.0
+    yaw_rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.b = _array(self.b, (2, 3), "b")
+        self.c = _array(self.c, (2, 3), "c")
+        self.psi = _array(self.psi, (3,), "psi")
+        for name in ("yaw", "yaw_rate"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v):
+                raise StateError(f"state key '{name}' must be a finite number, got {v}")
+            setattr(self, name, v)
+
+
+def _array(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise StateError(f"state key '{name}' must be numbers of shape {shape}") from None
+    if a.shape != shape:
+        raise StateError(f"state key '{name}' must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise StateError(f"state key '{name}' must be finite, got {a.tolist()}")
+    return a
+
+
+def pack_parameters(state: MpcState, refs: References | None = None, out: np.ndarray | None = None) -> np.ndarray:
+    """The parameter vector of :data:`PARAMETER_LAYOUT` for ``state`` and ``refs``."""
+    refs = refs or References()
+    p = np.empty(N_PARAMETERS) if out is None else out
+    p[0:6] = state.b.ravel()
+    p[6:12] = state.c.ravel()
+    p[12:15] = state.psi
+    p[15] = state.yaw
+    p[16] = state.yaw_rate
+    p[17:19] = refs.base_velocity
+    p[19:21] = state.b[:, 0] if refs.base_position is None else refs.base_position
+    p[21:23] = refs.cop_offset
+    p[23:25] = refs.upper_body_offset
+    return p
+
+
+def _axis_triplet(d: Any, key: str) -> np.ndarray:
+    if not isinstance(d, dict) or set(d) != {"x", "y"}:
+        raise StateError(f"state key '{key}' must be an object with keys 'x' and 'y'")
+    return np.array([_array(d["x"], (3,), f"{key}.x"), _array(d["y"], (3,), f"{key}.y")])
+
+
+_STATE_KEYS = {"b", "c", "psi", "yaw", "yaw_rate", "references"}
+_REF_KEYS = {"base_velocity", "base_position", "cop_offset", "upper_body_offset"}
+
+
+def state_from_json(data: Any) -> tuple[MpcState, References]:
+    """Parse the JSON state of ``toolbox plan``; raises :class:`StateError` with a one-line message.
+
+    Keys: ``b``, ``c`` (required): ``{"x": [pos, vel, acc], "y": [...]}``; ``psi``: ``[angle, rate,
+    acc]`` (default zeros); ``yaw``, ``yaw_rate`` (default 0); ``references``: ``{"base_velocity":
+    [vx, vy], "base_position": [x, y], "cop_offset": [x, y], "upper_body_offset": [x, y]}``.
+    """
+    if not isinstance(data, dict):
+        raise StateError("state must be a JSON object")
+    unknown = set(data) - _STATE_KEYS
+    if unknown:
+        raise StateError(f"unknown state key(s) {sorted(unknown)}; allowed: {sorted(_STATE_KEYS)}")
+    for k in ("b", "c"):
+        if k not in data:
+            raise StateError(f"state key '{k}' is missing")
+    state = MpcState(
+        b=_axis_triplet(data["b"], "b"),
+        c=_axis_triplet(data["c"], "c"),
+        psi=data.get("psi", [0.0, 0.0, 0.0]),
+        yaw=_number(data.get("yaw", 0.0), "yaw"),
+        yaw_rate=_number(data.get("yaw_rate", 0.0), "yaw_rate"),
+    )
+    r = data.get("references", {})
+    if not isinstance(r, dict):
+        raise StateError("state key 'references' must be an object")
+    unknown = set(r) - _REF_KEYS
+    if unknown:
+        raise StateError(f"unknown references key(s) {sorted(unknown)}; allowed: {sorted(_REF_KEYS)}")
+    refs = References(
+        base_velocity=_array(r.get("base_velocity", [0, 0]), (2,), "references.base_velocity"),
+        base_position=None if "base_position" not in r else _array(r["base_position"], (2,), "references.base_position"),
+        cop_offset=_array(r.get("cop_offset", [0, 0]), (2,), "references.cop_offset"),
+        upper_body_offset=_array(r.get("upper_body_offset", [0, 0]), (2,), "references.upper_body_offset"),
+    )
+    return state, refs
+
+
+def _number(v: Any, key: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise StateError(f"state key '{key}' must be a number, got {v!r}")
+    return float(v)
