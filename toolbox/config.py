@@ -126,7 +126,9 @@ class RobotConfig(_Strict):
         for name, axis in self.tilt_axes.items():
             for w in axis.wheels:
                 if w not in pos:
-                    raise ValueError(f"tilt_axes.{name}.wheels names unknown wheel '{w}' (known: {list(pos)})")
+                    raise ValueError(
+                        f"tilt_axes.{name}.wheels names unknown wheel '{w}' (known: {list(pos)})"
+                    )
             if axis.wheels[0] == axis.wheels[1]:
                 raise ValueError(f"tilt_axes.{name}.wheels must name two different wheels")
             (x1, y1), (x2, y2) = pos[axis.wheels[0]], pos[axis.wheels[1]]
@@ -223,7 +225,9 @@ class SolverConfig(_Strict):
         description="'daqp' (dual active set through CasADi, the fast default), 'clarabel' (interior "
         "point, called directly, the reference), 'qpoases' (active set through CasADi, a cross-check).",
     )
-    primal_tolerance: float = Field(default=1e-9, gt=0.0, le=1e-3, description="Primal feasibility tolerance.")
+    primal_tolerance: float = Field(
+        default=1e-9, gt=0.0, le=1e-3, description="Primal feasibility tolerance."
+    )
     dual_tolerance: float = Field(default=1e-12, gt=0.0, le=1e-3, description="Dual feasibility tolerance.")
     max_iterations: int = Field(default=1000, ge=10, le=100000, description="Iteration limit per solve.")
     feasibility_check: float = Field(
@@ -265,7 +269,8 @@ class ControllerConfig(_Strict):
     def _periods(self) -> ControllerConfig:
         if self.resolve_period > self.sampling_period:
             raise ValueError(
-                f"resolve_period = {self.resolve_period} s must be ≤ sampling_period = {self.sampling_period} s"
+                f"resolve_period = {self.resolve_period} s must be ≤ sampling_period = "
+                f"{self.sampling_period} s"
             )
         return self
 

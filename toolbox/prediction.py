@@ -61,8 +61,11 @@ def prediction_matrices(N: int, T: float) -> PredictionMatrices:
         x = step(x, jerks[k])
         rows.append(x.T)
     X = ca.vertcat(*rows)  # N × 3: pos, vel, acc
-    f = ca.Function("rollout_jac", [x0, jerks], [ca.jacobian(X[:, i], jerks) for i in range(3)]
-                    + [ca.jacobian(X[:, i], x0) for i in range(3)])
+    f = ca.Function(
+        "rollout_jac",
+        [x0, jerks],
+        [ca.jacobian(X[:, i], jerks) for i in range(3)] + [ca.jacobian(X[:, i], x0) for i in range(3)],
+    )
     mats = [np.array(ca.DM(m).full()) for m in f(ca.DM.zeros(3), ca.DM.zeros(N))]
     return PredictionMatrices(N, T, *mats)
 

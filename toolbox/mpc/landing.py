@@ -30,5 +30,13 @@ def landing_definition(robot: Robot, ctrl: ControllerConfig, axis: str) -> QpDef
         ]
 
     return three_wheel_definition(
-        robot, ctrl, f"landing_{axis}", 0.0, 0.0, w.cop_centring, w.upper_body_centring, w.jerk, parallel_motion
+        robot,
+        ctrl,
+        f"landing_{axis}",
+        0.0,
+        0.0,
+        w.cop_centring,
+        w.upper_body_centring,
+        w.jerk,
+        parallel_motion,
     )

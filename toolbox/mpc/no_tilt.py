@@ -127,5 +127,12 @@ def no_tilt_definition(robot: Robot, ctrl: ControllerConfig) -> QpDefinition:
     """The no-tilt MPC with the weights of ``ctrl.no_tilt``."""
     w = ctrl.no_tilt.weights
     return three_wheel_definition(
-        robot, ctrl, "no_tilt", w.base_velocity, w.base_position, w.cop_centring, w.upper_body_centring, w.jerk
+        robot,
+        ctrl,
+        "no_tilt",
+        w.base_velocity,
+        w.base_position,
+        w.cop_centring,
+        w.upper_body_centring,
+        w.jerk,
     )

@@ -136,8 +136,9 @@ def _soften(d: QpDefinition) -> QpDefinition:
     w = d.soft_weight
     objective = d.objective + w * (0.5 * ca.sumsqr(s) + ca.sum1(s))
     lbx = ca.vertcat(d.lbx if d.lbx is not None else ca.SX(np.full((d.x.numel(), 1), -INF)), ca.SX.zeros(n_s))
-    ubx = ca.vertcat(d.ubx if d.ubx is not None else ca.SX(np.full((d.x.numel(), 1), INF)),
-                     ca.SX(np.full((n_s, 1), INF)))
+    ubx = ca.vertcat(
+        d.ubx if d.ubx is not None else ca.SX(np.full((d.x.numel(), 1), INF)), ca.SX(np.full((n_s, 1), INF))
+    )
     return QpDefinition(d.name + "_soft", x, d.p, objective, groups, d.outputs, lbx, ubx, w, x_decision=d.x)
 
 
@@ -169,11 +170,24 @@ def _precondition(d: QpDefinition) -> tuple[QpDefinition, np.ndarray]:
         idx = np.where(finite)[0].tolist()
         if idx:
             b = bounds[idx]
-            groups.append(ConstraintGroup(f"bound_{side}", x_of_z[idx], b if side == "lb" else None,
-                                          b if side == "ub" else None))
+            groups.append(
+                ConstraintGroup(
+                    f"bound_{side}", x_of_z[idx], b if side == "lb" else None, b if side == "ub" else None
+                )
+            )
     outputs = d.outputs  # still functions of the original x: the backend maps z back first
-    pre = QpDefinition(d.name + "_pre", z, d.p, sub(d.objective), groups, outputs, None, None, d.soft_weight,
-                       x_decision=d.x_decision if d.x_decision is not None else d.x)
+    pre = QpDefinition(
+        d.name + "_pre",
+        z,
+        d.p,
+        sub(d.objective),
+        groups,
+        outputs,
+        None,
+        None,
+        d.soft_weight,
+        x_decision=d.x_decision if d.x_decision is not None else d.x,
+    )
     return pre, Rinv
 
 
@@ -213,16 +227,24 @@ def condense(d: QpDefinition, soft: bool = False, precondition: bool = False) ->
     g0 = ca.substitute(g_all, x, ca.DM.zeros(n))
     lb, has_lb = _side(d.constraints, "lb", -INF)
     ub, has_ub = _side(d.constraints, "ub", INF)
-    is_eq = np.concatenate(
-        [np.full(g.size, g.lb is not None and g.ub is not None and g.lb is g.ub) for g in d.constraints]
-    ) if d.constraints else np.zeros(0, bool)
+    is_eq = (
+        np.concatenate(
+            [np.full(g.size, g.lb is not None and g.ub is not None and g.lb is g.ub) for g in d.constraints]
+        )
+        if d.constraints
+        else np.zeros(0, bool)
+    )
     lba, uba = lb - g0, ub - g0
     lbx = d.lbx if d.lbx is not None else ca.SX(np.full((n, 1), -INF))
     ubx = d.ubx if d.ubx is not None else ca.SX(np.full((n, 1), INF))
     has_lbx = np.isfinite(np.array(ca.evalf(ca.substitute(lbx, p, ca.DM.zeros(p.numel())))).ravel())
     has_ubx = np.isfinite(np.array(ca.evalf(ca.substitute(ubx, p, ca.DM.zeros(p.numel())))).ravel())
     qp_data = ca.Function(
-        f"{d.name}_qp_data", [p], [grad0, A, lba, uba, lbx, ubx], ["p"], ["q", "A", "lba", "uba", "lbx", "ubx"]
+        f"{d.name}_qp_data",
+        [p],
+        [grad0, A, lba, uba, lbx, ubx],
+        ["p"],
+        ["q", "A", "lba", "uba", "lbx", "ubx"],
     )
     slices: dict[str, tuple[slice, tuple[int, ...]]] = {}
     parts, k = [], 0

@@ -117,7 +117,9 @@ class Mpc:
 
     def _hard_violation(self, x: np.ndarray, p: np.ndarray) -> float:
         q, A, lba, uba, lbx, ubx = self.hard.qp_data(p)
-        return max_violation(x, A.full(), lba.full().ravel(), uba.full().ravel(), lbx.full().ravel(), ubx.full().ravel())
+        return max_violation(
+            x, A.full(), lba.full().ravel(), uba.full().ravel(), lbx.full().ravel(), ubx.full().ravel()
+        )
 
     def solve_parameters(self, p: np.ndarray, soft: bool = False) -> QpResult:
         """Low-level: one backend solve of the hard (or soft) QP for a packed parameter vector."""

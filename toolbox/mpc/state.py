@@ -101,7 +101,9 @@ def _array(value: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     return a
 
 
-def pack_parameters(state: MpcState, refs: References | None = None, out: np.ndarray | None = None) -> np.ndarray:
+def pack_parameters(
+    state: MpcState, refs: References | None = None, out: np.ndarray | None = None
+) -> np.ndarray:
     """The parameter vector of :data:`PARAMETER_LAYOUT` for ``state`` and ``refs``."""
     refs = refs or References()
     p = np.empty(N_PARAMETERS) if out is None else out
@@ -157,7 +159,9 @@ def state_from_json(data: Any) -> tuple[MpcState, References]:
         raise StateError(f"unknown references key(s) {sorted(unknown)}; allowed: {sorted(_REF_KEYS)}")
     refs = References(
         base_velocity=_array(r.get("base_velocity", [0, 0]), (2,), "references.base_velocity"),
-        base_position=None if "base_position" not in r else _array(r["base_position"], (2,), "references.base_position"),
+        base_position=None
+        if "base_position" not in r
+        else _array(r["base_position"], (2,), "references.base_position"),
         cop_offset=_array(r.get("cop_offset", [0, 0]), (2,), "references.cop_offset"),
         upper_body_offset=_array(r.get("upper_body_offset", [0, 0]), (2,), "references.upper_body_offset"),
     )

@@ -41,13 +41,19 @@ def tilt_definition(robot: Robot, ctrl: ControllerConfig, axis: str) -> QpDefini
         """(19)–(21): Ψ, Ψ̇ or Ψ̈ as affine functions of the jerks and the initial states."""
         D = ca.DM
         return (
-            ca.mtimes(D(tp.U_b[q]), jb) + ca.mtimes(D(tp.U_c[q]), jc) + ca.mtimes(D(tp.S_b[q]), b0)
-            + ca.mtimes(D(tp.S_c[q]), c0) + ca.mtimes(D(tp.S_psi[q]), psi0) + D(tp.const[q])
+            ca.mtimes(D(tp.U_b[q]), jb)
+            + ca.mtimes(D(tp.U_c[q]), jc)
+            + ca.mtimes(D(tp.S_b[q]), b0)
+            + ca.mtimes(D(tp.S_c[q]), c0)
+            + ca.mtimes(D(tp.S_psi[q]), psi0)
+            + D(tp.const[q])
         )
 
     Psi, Psi_dot, Psi_ddot = psi_of("pos"), psi_of("vel"), psi_of("acc")
     w = ctrl.tilt.weights
-    objective = 0.5 * (w.tilt_angle * ca.sumsqr(Psi) + w.tilt_rate * ca.sumsqr(Psi_dot) + w.jerk * ca.sumsqr(x))
+    objective = 0.5 * (
+        w.tilt_angle * ca.sumsqr(Psi) + w.tilt_rate * ca.sumsqr(Psi_dot) + w.jerk * ca.sumsqr(x)
+    )
     vmax, amax = robot.limits.base_velocity, robot.limits.base_acceleration
     k_n = robot.reach_along(geom.normal)
     constraints = [

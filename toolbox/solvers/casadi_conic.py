@@ -19,6 +19,17 @@ from ..config import SolverConfig
 from ..mpc.qp import CondensedQp
 from .base import QpResult
 
+_DAQP_EXIT = {  # DAQP's own exit flags (CasADi reports most of them as SOLVER_RET_UNKNOWN)
+    1: "optimal",
+    2: "optimal",  # soft optimal
+    -1: "infeasible",
+    -2: "numerical_error",  # cycling
+    -3: "numerical_error",  # unbounded
+    -4: "max_iterations",
+    -5: "numerical_error",  # non-convex
+    -6: "numerical_error",  # overdetermined initial active set
+}
+
 _UNIFIED = {
     "SOLVER_RET_SUCCESS": "optimal",
     "SOLVER_RET_INFEASIBLE": "infeasible",
@@ -63,7 +74,9 @@ def composed_solve_function(qp: CondensedQp, plugin: str, cfg: SolverConfig) -> 
     sol = solver(h=H, g=q, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
     z = sol["x"]
     Az = ca.mtimes(A, z)
-    viol = ca.mmax(ca.vertcat(ca.fmax(lba - Az, 0), ca.fmax(Az - uba, 0), ca.fmax(lbx - z, 0), ca.fmax(z - ubx, 0), 0))
+    viol = ca.mmax(
+        ca.vertcat(ca.fmax(lba - Az, 0), ca.fmax(Az - uba, 0), ca.fmax(lbx - z, 0), ca.fmax(z - ubx, 0), 0)
+    )
     x = z if qp.x_from_z is None else ca.mtimes(ca.DM(qp.x_from_z), z)
     traj = qp.outputs(x[: qp.n_decision], p)
     return ca.Function(f"{qp.name}_solve_{plugin}", [p], [x, traj, viol], ["p"], ["x", "traj", "violation"])
@@ -98,20 +111,53 @@ class CasadiConicBackend:
         self._quiet = _silenced_c_output if plugin == "qpoases" else contextlib.nullcontext
         with self._quiet():
             self.function = composed_solve_function(qp, plugin, cfg)
+        # evaluate through CasADi's buffer interface: numpy arrays in and out, no DM conversion
+        # (saves ~80 µs per step against Function.__call__ + DM.full())
+        f = self.function
+        self._p, self._x = np.zeros(f.nnz_in(0)), np.zeros(f.nnz_out(0))
+        self._traj, self._viol = np.zeros(f.nnz_out(1)), np.zeros(1)
+        self._buffer, self._evaluate = f.buffer()
+        self._buffer.set_arg(0, memoryview(self._p))
+        for i, out in enumerate((self._x, self._traj, self._viol)):
+            self._buffer.set_res(i, memoryview(out))
 
     def solve(self, p: np.ndarray) -> QpResult:
+        self._p[:] = p
         try:
             with self._quiet():
-                x, traj, viol = self.function(p)
-        except RuntimeError:  # an evaluation error inside CasADi (should not happen with error_on_fail off)
-            return QpResult(None, None, "failed", np.inf)
-        stats = self.function.stats()
-        if stats.get("success", False):
-            status = "optimal"
-        else:
-            status = _UNIFIED.get(str(stats.get("unified_return_status", "")), "failed")
-            if status == "optimal":
-                status = "failed"
+                self._evaluate()
+        except RuntimeError:  # qpOASES raises on infeasibility even with error_on_fail off
+            return QpResult(None, None, self._status(self._stats()), np.inf)
+        stats = self._stats()
+        if self._buffer.ret() != 0:  # the evaluation itself failed: nothing usable in the buffers
+            return QpResult(None, None, self._status(stats), np.inf)
         return QpResult(
-            x.full().ravel(), traj.full().ravel(), status, float(viol), int(stats.get("iter_count", -1))
+            self._x.copy(),
+            self._traj.copy(),
+            self._status(stats),
+            float(self._viol[0]),
+            int(stats.get("iter_count", -1)),
         )
+
+    def _stats(self) -> dict:
+        """Statistics of the last buffered evaluation (the Function's own stats are not updated by it)."""
+        try:
+            return self._buffer.stats()
+        except RuntimeError:
+            return {}
+
+    def _status(self, stats: dict) -> str:
+        """One of :data:`~toolbox.solvers.base.STATUSES` from the conic's statistics."""
+        if stats.get("success", False):
+            return "optimal"
+        status = _UNIFIED.get(str(stats.get("unified_return_status", "")), "failed")
+        code = stats.get("return_status", 0)
+        if self.name == "daqp":
+            status = _DAQP_EXIT.get(int(code), status)
+        elif isinstance(code, str):  # qpOASES reports a sentence
+            low = code.lower()
+            if "infeasib" in low:
+                status = "infeasible"
+            elif "nwsr" in low or "maximum" in low or "iteration" in low:
+                status = "max_iterations"
+        return "failed" if status == "optimal" else status

@@ -144,8 +144,9 @@ class ClarabelBackend:
         # every inequality as  sign · (row · x) ≤ sign · bound  ⇔  g_i(x) = S_i · x − e_i ≤ 0
         rows = np.vstack([A[ub_rows], A[lb_rows], eye[ubx_idx], eye[lbx_idx]]).reshape(-1, n)
         bounds = np.concatenate([uba[ub_rows], lba[lb_rows], ubx[ubx_idx], lbx[lbx_idx]])
-        signs = np.concatenate([np.ones(len(ub_rows)), -np.ones(len(lb_rows)), np.ones(len(ubx_idx)),
-                                -np.ones(len(lbx_idx))])
+        signs = np.concatenate(
+            [np.ones(len(ub_rows)), -np.ones(len(lb_rows)), np.ones(len(ubx_idx)), -np.ones(len(lbx_idx))]
+        )
         S_rows, e = rows * signs[:, None], bounds * signs
         C_eq, d_eq = A[eq_rows], uba[eq_rows]
         active = z[self._n_eq :] > s[self._n_eq :]

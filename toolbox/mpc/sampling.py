@@ -1,0 +1,28 @@
+"""Random measured states near those the robot meets, for tests and benchmarks (world frame, SI)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .state import MpcState, References
+
+
+def random_state(rng: np.random.Generator, mode: str) -> tuple[MpcState, References]:
+    """A state with the base anywhere within ±1 m, the upper body within a few cm of it, moderate
+    velocities and accelerations, any yaw; for ``mode == 'tilt'`` a tilt ψ ∈ [0, 0.2] rad,
+    ψ̇ ∈ [−0.5, 1.2] rad/s, ψ̈ ∈ [−2, 2] rad/s². Not every such state is feasible for every MPC."""
+    b = np.zeros((2, 3))
+    b[:, 0] = rng.uniform(-1, 1, 2)
+    b[:, 1] = rng.uniform(-0.5, 0.5, 2)
+    b[:, 2] = rng.uniform(-0.5, 0.5, 2)
+    c = b.copy()
+    c[:, 0] += rng.uniform(-0.04, 0.04, 2)
+    c[:, 1] += rng.uniform(-0.2, 0.2, 2)
+    c[:, 2] = rng.uniform(-0.5, 0.5, 2)
+    psi = (
+        [rng.uniform(0, 0.2), rng.uniform(-0.5, 1.2), rng.uniform(-2, 2)]
+        if mode == "tilt"
+        else [0.0, 0.0, 0.0]
+    )
+    state = MpcState(b=b, c=c, psi=psi, yaw=rng.uniform(-np.pi, np.pi), yaw_rate=rng.uniform(-1, 1))
+    return state, References(base_velocity=rng.uniform(-0.8, 0.8, 2))
