@@ -1,0 +1,271 @@
+"""The tilt supervisor of Fig. 4 and section V-C: which controller runs, from the measured tilt state.
+
+States:
+
+* ``'no_tilt'``: firmly on three wheels, the MPC of reference [1];
+* ``'tilt'``: tilting about two wheels, the tilt MPC of section IV;
+* ``'landing'``: the lifted wheel is coming back under gravity, the landing MPC of section V-A;
+* ``'fallen'``: ψ beyond ``fallen_angle``; absorbing until :meth:`Supervisor.reset`.
+
+Inputs of :meth:`Supervisor.update` at each control step: the time ``t`` (s, non-decreasing), the tilt
+angle ``psi`` (rad, ≥ 0) and rate ``psi_dot`` (rad/s, > 0 tilting further) about the tilt axis
+``axis`` ('front' | 'left' | 'right', or None when the base is flat), e.g. from
+:func:`toolbox.tilt_axis.select_tilt_axis` and :func:`toolbox.tilt_axis.tilt_rate_about`.
+
+Rules (thresholds of :class:`~toolbox.config.SupervisorConfig`; ψ̇_l = ``psi_dot_direct``, ψ̇_lim =
+``psi_dot_impact_limit``; "unsafe" = the impact estimator of the axis predicts no touchdown, or a
+touchdown rate with |ψ̇_td| above the limit):
+
+1. any state → 'fallen' when ψ > ``fallen_angle``; checked first, 'fallen' is absorbing.
+2. ``enabled`` False (the baseline controller of [1]): stay in 'no_tilt' (only rule 1 applies).
+3. 'no_tilt': a tilt is detected when ``axis`` is not None and (ψ > ``tilt_detection_angle`` or
+   ψ̇ > ``tilt_detection_rate``). Then ψ̇ > ψ̇_l → 'tilt'; otherwise the estimator decides: unsafe
+   (|ψ̇_td| > ψ̇_lim) → 'tilt', else → 'landing'.
+4. 'tilt' → 'landing' when ψ̇ ≤ ψ̇_l and the estimator predicts a touchdown with |ψ̇_td| ≤ ψ̇_lim.
+5. 'landing' → 'tilt' (hysteresis) when ψ > ``tilt_detection_angle`` and (ψ̇ > ψ̇_l, or no touchdown,
+   or |ψ̇_td| > ψ̇_lim + ``retilt_rate_margin``, by default ``tilt_detection_rate``).
+6. 'landing' → 'no_tilt' once ψ ≤ ``landed_angle`` has held continuously for ``settle_time`` s (the
+   timer starts at the first such sample, including the one that entered 'landing', and restarts
+   whenever ψ > ``landed_angle``). Rule 5 is checked before rule 6.
+
+Hysteresis of rule 5: leaving 'landing' needs both a clear tilt (the detection angle, so that impacts
+and bounces close to the ground never re-engage the tilt MPC) and an impact rate beyond the limit by
+a margin (the detection rate, the rate resolution the supervisor trusts), so that estimates that drift
+across ψ̇_lim during a passive fall (the paper's estimator is not energy-conserving: its Δ grows as the
+robot falls) do not switch tilt ↔ landing at every control step.
+
+While tilting or landing the supervisor keeps the axis of the episode: an update with ``axis`` None
+(base flat) is evaluated about that axis, an update with another axis switches to it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from .config import AXIS_NAMES, SupervisorConfig
+from .exceptions import StateError
+from .impact import ImpactEstimator, ImpactPrediction
+
+NO_TILT = "no_tilt"
+TILT = "tilt"
+LANDING = "landing"
+FALLEN = "fallen"
+STATES: tuple[str, ...] = (NO_TILT, TILT, LANDING, FALLEN)
+"""The supervisor states of Fig. 4, plus 'fallen'."""
+
+_TIME_EPS = 1e-9  # s: tolerance of the settle-time comparison (sums of control periods)
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One logged state change: time ``t`` (s), the states, and a human-readable reason."""
+
+    t: float
+    from_state: str
+    to_state: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class SupervisorDecision:
+    """Result of :meth:`Supervisor.update`.
+
+    Attributes:
+        state: the state after this update (one of :data:`STATES`).
+        axis: the tilt axis the decision refers to (the episode's axis while tilting or landing), or None.
+        impact: the impact prediction evaluated at this update, or None if none was needed.
+        changed: True if this update changed the state.
+        reason: why the state changed, or why it stayed.
+    """
+
+    state: str
+    axis: str | None
+    impact: ImpactPrediction | None
+    changed: bool
+    reason: str
+
+
+def _describe(pred: ImpactPrediction) -> str:
+    if not pred.touchdown:
+        return "no touchdown predicted"
+    return f"predicted touchdown rate {pred.touchdown_rate:.2f}"
+
+
+class Supervisor:
+    """Finite-state supervisor of Fig. 4 (see the module docstring for the exact rules).
+
+    Args:
+        cfg: the supervisor thresholds.
+        estimator_factory: ``axis -> estimator`` (each axis has its own distance d); called once per
+            axis, the estimator is cached. E.g.
+            ``lambda axis: make_impact_estimator(cfg.impact_estimator, robot, axis)``.
+        retilt_rate_margin: the hysteresis margin of rule 5 on ψ̇_lim, rad/s (default:
+            ``cfg.tilt_detection_rate``).
+    """
+
+    def __init__(
+        self,
+        cfg: SupervisorConfig,
+        estimator_factory: Callable[[str], ImpactEstimator],
+        retilt_rate_margin: float | None = None,
+    ):
+        self.cfg = cfg
+        self.estimator_factory = estimator_factory
+        margin = cfg.tilt_detection_rate if retilt_rate_margin is None else float(retilt_rate_margin)
+        if not (math.isfinite(margin) and margin >= 0.0):
+            raise ValueError(
+                f"retilt_rate_margin must be a finite number >= 0 rad/s, got {retilt_rate_margin!r}"
+            )
+        self.retilt_rate_margin = margin
+        self._estimators: dict[str, ImpactEstimator] = {}
+        self.transitions: list[Transition] = []
+        self.reset()
+
+    # ------------------------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Back to 'no_tilt' with an empty transition log (the only way out of 'fallen')."""
+        self.state: str = NO_TILT
+        self.axis: str | None = None
+        self.transitions.clear()
+        self._landed_since: float | None = None
+        self._last_t: float | None = None
+        self._psi = 0.0
+
+    def estimator(self, axis: str) -> ImpactEstimator:
+        """The (cached) impact estimator of ``axis``."""
+        if axis not in self._estimators:
+            self._estimators[axis] = self.estimator_factory(axis)
+        return self._estimators[axis]
+
+    # ------------------------------------------------------------------------------------------------
+
+    def update(self, t: float, psi: float, psi_dot: float, axis: str | None) -> SupervisorDecision:
+        """One supervisor step at time ``t`` (s) with the tilt state (ψ rad, ψ̇ rad/s) about ``axis``."""
+        t, psi, psi_dot = float(t), float(psi), float(psi_dot)
+        if not (math.isfinite(t) and math.isfinite(psi) and math.isfinite(psi_dot)):
+            raise StateError(
+                f"supervisor inputs must be finite, got t={t!r}, psi={psi!r}, psi_dot={psi_dot!r}"
+            )
+        if axis is not None and axis not in AXIS_NAMES:
+            raise StateError(f"axis must be one of {list(AXIS_NAMES)} or None, got {axis!r}")
+        if self._last_t is not None and t < self._last_t:
+            raise StateError(f"supervisor time must not decrease: t={t} s after t={self._last_t} s")
+        self._last_t = t
+        self._psi = psi
+        cfg = self.cfg
+
+        if self.state == FALLEN:
+            return self._stay(None, "fallen: absorbing until reset()")
+        if psi > cfg.fallen_angle:
+            return self._go(
+                t, FALLEN, axis or self.axis, None, f"psi {psi:.4f} > fallen_angle {cfg.fallen_angle:.4f}"
+            )
+
+        if self.state == NO_TILT:
+            return self._from_no_tilt(t, psi, psi_dot, axis)
+        if axis is not None:
+            self.axis = axis
+        if self.state == TILT:
+            return self._from_tilt(t, psi, psi_dot)
+        return self._from_landing(t, psi, psi_dot)
+
+    # ------------------------------------------------------------------------------------------------
+
+    def _from_no_tilt(self, t: float, psi: float, psi_dot: float, axis: str | None) -> SupervisorDecision:
+        cfg = self.cfg
+        if not cfg.enabled:
+            return self._stay(None, "supervisor disabled: baseline controller of [1]", axis)
+        if axis is None:
+            return self._stay(None, "no tilt axis (base flat)", axis)
+        if psi > cfg.tilt_detection_angle:
+            detected = f"psi {psi:.4f} > tilt_detection_angle {cfg.tilt_detection_angle:.4f}"
+        elif psi_dot > cfg.tilt_detection_rate:
+            detected = f"psi_dot {psi_dot:.2f} > tilt_detection_rate {cfg.tilt_detection_rate:.2f}"
+        else:
+            return self._stay(None, "no tilt detected", axis)
+        if psi_dot > cfg.psi_dot_direct:
+            return self._go(
+                t, TILT, axis, None, f"{axis}: psi_dot {psi_dot:.2f} > psi_dot_l {cfg.psi_dot_direct:.2f}"
+            )
+        pred = self.estimator(axis).predict(psi, psi_dot)
+        lim = cfg.psi_dot_impact_limit
+        if not pred.touchdown:
+            return self._go(t, TILT, axis, pred, f"{axis}: {detected}, {_describe(pred)}")
+        if abs(pred.touchdown_rate) > lim:
+            return self._go(
+                t, TILT, axis, pred, f"{axis}: {detected}, {_describe(pred)}, |.| > psi_dot_lim {lim:.2f}"
+            )
+        return self._go(
+            t, LANDING, axis, pred, f"{axis}: {detected}, {_describe(pred)}, |.| <= psi_dot_lim {lim:.2f}"
+        )
+
+    def _from_tilt(self, t: float, psi: float, psi_dot: float) -> SupervisorDecision:
+        cfg = self.cfg
+        if self.axis is None:  # cannot happen: tilt is entered with an axis
+            return self._stay(None, "tilt without axis")
+        pred = self.estimator(self.axis).predict(psi, psi_dot)
+        if psi_dot > cfg.psi_dot_direct:
+            return self._stay(pred, f"psi_dot {psi_dot:.2f} > psi_dot_l {cfg.psi_dot_direct:.2f}")
+        lim = cfg.psi_dot_impact_limit
+        if pred.touchdown and abs(pred.touchdown_rate) <= lim:
+            return self._go(
+                t, LANDING, self.axis, pred, f"{self.axis}: {_describe(pred)}, |.| <= psi_dot_lim {lim:.2f}"
+            )
+        return self._stay(
+            pred, f"{_describe(pred)}" + ("" if not pred.touchdown else f", |.| > psi_dot_lim {lim:.2f}")
+        )
+
+    def _from_landing(self, t: float, psi: float, psi_dot: float) -> SupervisorDecision:
+        cfg = self.cfg
+        pred = self.estimator(self.axis).predict(psi, psi_dot) if self.axis is not None else None
+        if psi > cfg.tilt_detection_angle and pred is not None:
+            bound = cfg.psi_dot_impact_limit + self.retilt_rate_margin
+            gate = f"psi {psi:.4f} > tilt_detection_angle {cfg.tilt_detection_angle:.4f}"
+            if psi_dot > cfg.psi_dot_direct:
+                why = f"psi_dot {psi_dot:.2f} > psi_dot_l {cfg.psi_dot_direct:.2f}"
+            elif not pred.touchdown:
+                why = _describe(pred)
+            elif abs(pred.touchdown_rate) > bound:
+                why = f"{_describe(pred)}, |.| > psi_dot_lim + margin {bound:.2f}"
+            else:
+                why = None
+            if why is not None:
+                return self._go(t, TILT, self.axis, pred, f"{self.axis}: {gate}, {why}")
+        if psi <= cfg.landed_angle:
+            if self._landed_since is None:
+                self._landed_since = t
+            held = t - self._landed_since
+            if held >= cfg.settle_time - _TIME_EPS:
+                return self._go(
+                    t,
+                    NO_TILT,
+                    None,
+                    pred,
+                    f"psi <= landed_angle {cfg.landed_angle:.4f} for {held:.3f} s "
+                    f">= settle_time {cfg.settle_time:.3f} s",
+                )
+            return self._stay(pred, f"on three wheels for {held:.3f} s < settle_time {cfg.settle_time:.3f} s")
+        self._landed_since = None
+        return self._stay(pred, f"landing: psi {psi:.4f} > landed_angle {cfg.landed_angle:.4f}")
+
+    # ------------------------------------------------------------------------------------------------
+
+    def _stay(
+        self, pred: ImpactPrediction | None, reason: str, axis: str | None = None
+    ) -> SupervisorDecision:
+        shown = self.axis if self.state in (TILT, LANDING, FALLEN) else axis
+        return SupervisorDecision(self.state, shown, pred, False, reason)
+
+    def _go(
+        self, t: float, to_state: str, axis: str | None, pred: ImpactPrediction | None, reason: str
+    ) -> SupervisorDecision:
+        self.transitions.append(Transition(t, self.state, to_state, reason))
+        self.state = to_state
+        self.axis = axis if to_state in (TILT, LANDING, FALLEN) else None
+        self._landed_since = None
+        if to_state == LANDING and self._psi <= self.cfg.landed_angle:
+            self._landed_since = t
+        return SupervisorDecision(to_state, self.axis, pred, True, reason)
