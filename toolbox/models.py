@@ -191,3 +191,150 @@ def tilt_relation_coefficients(P: TwoMassParameters, d: float) -> TiltRelationCo
 def passive_tilt_acceleration_paper(psi, l, d, g):
     """Equation (28): tilt acceleration under gravity only, ``−(g/l) cos(ψ + atan(l/d))``."""
     return -(g / l) * ca.cos(psi + ca.atan2(l, d))
+
+
+# --------------------------------------------------------------------------------------------------
+# Exact dynamics for the reduced-model plant: external pushes and the exact tilt about an edge
+# --------------------------------------------------------------------------------------------------
+#
+# World frame, z up. A push acts on the robot's vertical line through the base CoM (the body's
+# vertical line, which tilts with the base). That line is r(z̄) = foot + z̄ · direction, affine in the
+# height z̄ of the application point, so any set of pushes F_i at heights z̄_i on it has the moment
+# Σ (r(z̄_i) − p) × F_i = (foot − p) × ΣF_i + direction × Σ z̄_i F_i about p: the pushes enter only
+# through the total force ``force`` (N) and its first height moment ``force_height_moment`` (N·m).
+
+TILT_COORDINATES: tuple[str, ...] = ("b_bar_x", "b_bar_y", "offset_x", "offset_y", "theta", "psi")
+"""Generalised coordinates ``q`` of :func:`tilt_body_points`: the base "bar" position (world, m), the
+bar offset ``c̄ − b̄`` of the upper body (world, m), the world angle θ of the tilt direction (the
+outward normal of the tilt axis, rad) and the tilt angle ψ (rad)."""
+
+
+def push_moment(p, line_foot, line_direction, force, force_height_moment):
+    """Moment about ``p`` (N·m, world) of pushes applied on the body line ``foot + z̄ · direction``.
+
+    ``(foot − p) × F + direction × G`` with ``F = Σ F_i`` (N) and ``G = Σ z̄_i F_i`` (N·m): exact for
+    any number of pushes on the line because the application point is affine in the height z̄.
+    """
+    return _cross(line_foot - p, force) + _cross(line_direction, force_height_moment)
+
+
+def cop_moment_residual_with_push(
+    P: TwoMassParameters, p, b, c, b_dd, c_dd, L_dot, line_foot, line_direction, force, force_height_moment
+):
+    """Residual of equation (1) with the moment of external pushes (zero when ``p`` is the CoP).
+
+    Newton–Euler about ``p``: the contact forces on the ground have no horizontal moment about their
+    CoP, so the horizontal components of ``(1)'s residual − push moment about p`` vanish.
+    """
+    return cop_moment_residual(P, p, b, c, b_dd, c_dd, L_dot) - push_moment(
+        p, line_foot, line_direction, force, force_height_moment
+    )
+
+
+def cop_general_with_push(
+    P: TwoMassParameters, b, c, b_dd, c_dd, L_dot, line_foot, line_direction, force, force_height_moment
+):
+    """CoP ``(p^x, p^y)`` on the ground (world, m) from (1) with pushes, as :func:`cop_general`.
+
+    Solved by CasADi from :func:`cop_moment_residual_with_push` (affine in ``p``; regular while the
+    vertical contact force is nonzero).
+    """
+    px, py = ca.SX.sym("px"), ca.SX.sym("py")
+    pv = ca.vertcat(px, py)
+    syms = [ca.SX.sym(name, 3) for name in ("b", "c", "bdd", "cdd", "Ld", "foot", "dir", "F", "G")]
+    r = cop_moment_residual_with_push(P, ca.vertcat(px, py, 0), *syms)[:2]
+    J = ca.jacobian(r, pv)
+    r0 = ca.substitute(r, pv, ca.DM.zeros(2))
+    f = ca.Function("cop_general_with_push", syms, [-ca.solve(J, r0)])
+    return f(b, c, b_dd, c_dd, L_dot, line_foot, line_direction, force, force_height_moment)
+
+
+def _tilt_world_point(b_bar, theta, d, x_bar_world, z_bar, psi):
+    """World position (3-vector) of a body point whose bar position is ``(x_bar_world, z_bar)``.
+
+    The point is expressed in the frame of the tilt axis (x along the outward normal ``n`` at world
+    angle θ, y along the axis ``t``), rotated by (3) about the axis at ``p^x = b̄^x + d`` (6), and
+    mapped back to the world; the coordinate along the axis is unchanged.
+    """
+    n = ca.vertcat(ca.cos(theta), ca.sin(theta))
+    t = ca.vertcat(-ca.sin(theta), ca.cos(theta))
+    x_bar = ca.dot(n, x_bar_world)
+    y_bar = ca.dot(t, x_bar_world)
+    x, z = tilt_rotation(x_bar, z_bar, ca.dot(n, b_bar) + d, psi)
+    xy = x * n + y_bar * t
+    return ca.vertcat(xy[0], xy[1], z)
+
+
+def tilt_body_points(P: TwoMassParameters, d: float, q):
+    """Exact positions of the two CoMs and of the push line while tilting about an edge (3).
+
+    Args:
+        P: two-mass parameters.
+        d: distance from the base CoM projection to the tilt axis, m.
+        q: the six coordinates of :data:`TILT_COORDINATES`.
+
+    Returns:
+        ``(b, c, line_foot, line_direction)``, world 3-vectors (m; the direction is a unit vector):
+        the base CoM (bar height l), the upper-body CoM (bar height h), and the body's vertical line
+        through the base CoM as foot (bar height 0) and direction. ψ = 0 gives the bar positions.
+    """
+    b_bar, offset, theta, psi = q[0:2], q[2:4], q[4], q[5]
+    b = _tilt_world_point(b_bar, theta, d, b_bar, P.l, psi)
+    c = _tilt_world_point(b_bar, theta, d, b_bar + offset, P.h, psi)
+    foot = _tilt_world_point(b_bar, theta, d, b_bar, 0.0, psi)
+    direction = _tilt_world_point(b_bar, theta, d, b_bar, 1.0, psi) - foot
+    return b, c, foot, direction
+
+
+def tilt_dynamics_exact(P: TwoMassParameters, d: float, q, q_dot, q_dd_actuated, force, force_height_moment):
+    """Tilt acceleration about an edge from (1) with the exact rotation (3) of both point masses.
+
+    The CoP lies on the tilt axis (the pivot line through ``b̄ + d n``, direction ``t``). The base
+    bar motion, the upper-body offset and the heading are imposed by the actuators
+    (``q_dd_actuated`` = second derivatives of the first five :data:`TILT_COORDINATES`); the
+    accelerations of the CoMs, vertical ones included, are the second time derivatives of
+    :func:`tilt_body_points` (``J q̈ + ∂(J q̇)/∂q · q̇``, by CasADi). The component of the residual of
+    (1) along the axis does not depend on where the CoP is on it and is affine in ψ̈: solving it gives
+    ψ̈. The component along the normal then fixes the CoP along the axis. Point masses: L̇ = 0.
+
+    Args:
+        P: two-mass parameters.
+        d: distance from the base CoM projection to the axis, m.
+        q, q_dot: coordinates of :data:`TILT_COORDINATES` and their rates (SI).
+        q_dd_actuated: ``(b̄̈x, b̄̈y, öx, öy, θ̈)``, world, m/s² and rad/s².
+        force: total push force, world, N; force_height_moment: ``Σ z̄_i F_i``, N·m (see
+            :func:`push_moment`).
+
+    Returns:
+        ``(psi_dd, cop_xy, normal_force)``: ψ̈ (rad/s²), the CoP on the axis (world x, y, m), and the
+        vertical contact force (N; the model is valid while it is positive).
+    """
+    qs, qds = ca.SX.sym("q", 6), ca.SX.sym("qd", 6)
+    qdda, psi_dd, s = ca.SX.sym("qdda", 5), ca.SX.sym("psi_dd"), ca.SX.sym("s")
+    F, G = ca.SX.sym("F", 3), ca.SX.sym("G", 3)
+    qdd = ca.vertcat(qdda, psi_dd)
+    b, c, foot, direction = tilt_body_points(P, d, qs)
+
+    def acceleration(point):
+        J = ca.jacobian(point, qs)
+        return ca.mtimes(J, qdd) + ca.mtimes(ca.jacobian(ca.mtimes(J, qds), qs), qds)
+
+    b_dd, c_dd = acceleration(b), acceleration(c)
+    theta = qs[4]
+    n3 = ca.vertcat(ca.cos(theta), ca.sin(theta), 0)
+    t3 = ca.vertcat(-ca.sin(theta), ca.cos(theta), 0)
+    pivot = ca.vertcat(qs[0], qs[1], 0) + d * n3
+    p = pivot + s * t3
+    r = cop_moment_residual_with_push(P, p, b, c, b_dd, c_dd, ca.DM.zeros(3), foot, direction, F, G)
+    # independent of s (the moment about a line is the same from any point of it): evaluate at s = 0
+    r_axis = ca.substitute(ca.dot(t3, r), s, 0)
+    k_axis = ca.jacobian(r_axis, psi_dd)
+    psi_dd_sol = -ca.substitute(r_axis, psi_dd, 0) / k_axis
+    r_normal = ca.substitute(ca.dot(n3, r), psi_dd, psi_dd_sol)
+    s_sol = -ca.substitute(r_normal, s, 0) / ca.jacobian(r_normal, s)
+    cop = ca.substitute(p[:2], s, s_sol)
+    gv = ca.vertcat(0, 0, P.g)
+    contact = P.m_b * (b_dd + gv) + P.m_c * (c_dd + gv) - F
+    normal_force = ca.substitute(contact[2], psi_dd, psi_dd_sol)
+    f = ca.Function("tilt_dynamics_exact", [qs, qds, qdda, F, G], [psi_dd_sol, cop, normal_force])
+    return f(q, q_dot, q_dd_actuated, force, force_height_moment)

@@ -1,0 +1,559 @@
+"""The reduced-model plant: a fast, deterministic simulation of the two-mass robot of the paper.
+
+Mechanics (written in :mod:`toolbox.models` only, evaluated here through CasADi Functions built once
+in the constructor):
+
+* two point masses, the base CoM ``b`` (mass m_b, height l) and the upper-body CoM ``c`` (m_c, h),
+  on a rigid base with three wheels (:attr:`Robot.wheel_positions`, base frame rotated by the yaw);
+* **three wheels down**: the CoP from equation (1) with the moment of the pushes
+  (:func:`~toolbox.models.cop_general_with_push`); when it leaves the (unshrunk) support triangle
+  across edge e the base lifts off and pivots about e;
+* **two wheels down**: ψ̈ from (1) with the CoP on the axis and the exact rotation (3) of both masses
+  and of the push line, vertical motion and pivot acceleration included
+  (:func:`~toolbox.models.tilt_dynamics_exact`). The edge is the line through its two wheels
+  (:attr:`Robot.support_polygon`, whose distance to the base centre may differ from the config's
+  rounded ``d`` by < 1 mm); motion along the axis keeps the bar motion, the tilt is about the axis;
+* **touchdown**: when ψ comes back to 0 the impact is inelastic (ψ = ψ̇ = 0, three wheels again); the
+  tilt rate just before it is recorded (:attr:`ReducedPlant.last_impact_rate`, :attr:`events`);
+* **fall**: once ψ reaches :attr:`ReducedPlantConfig.fallen_angle` the robot is lying: the state is
+  frozen (rates zero, no NaN) and ``fallen`` stays True.
+
+Actuation (the actuator model of this plant, not mechanics): the wheels impose the base "bar" motion,
+a velocity loop ``b̄̈ = clip((v_cmd − ḃ̄)/τ_b, ±a_max)`` per world axis (the set-point clipped to
+±v_max per axis); the yaw follows the commanded yaw rate; the joints impose the upper-body offset
+``o = c̄ − b̄`` (world), a first-order position loop ``ȯ = (o_ref − o)/τ_c`` toward the integral
+``o_ref`` of the commanded upper-body velocity (``o_ref`` optionally clamped to the reach box of the
+base frame, i.e. the joint limits). The actuators are ideal force sources: pushes do not move the
+base or the upper body, they change the CoP and the tilt.
+
+Integration: classical RK4 with a fixed internal step (the push force is sampled at the start, middle
+and end of each sub-step); lift-off is checked at the end of each sub-step, touchdown is located
+inside the sub-step by cubic Hermite interpolation of ψ, which gives the impact rate to O(dt³).
+
+Frames and units: world frame, z up, SI units (m, s, rad, N); the base frame has x forward, y left.
+The reported ``b`` and ``c`` are the "bar" positions (ground motion of the base and the upper body
+relative to it), as :mod:`toolbox.plants.base` specifies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from ..config import AXIS_NAMES
+from ..exceptions import ConfigError
+from ..models import cop_general_with_push, tilt_dynamics_exact
+from ..robot import Robot
+from .base import Command, PlantState, Push
+
+# Layout of the integrator state x (world frame, SI).
+_B, _V, _O, _OREF, _YAW, _PSI, _PSID = slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8), 8, 9, 10
+_NX = 11
+# Layout of the command part of the parameters: v_cmd (2), yaw rate (1), upper-body velocity (2).
+_NCMD = 5
+# Layout of the diagnostics vector: b̄̈ (2), c̄̈ (2), ψ̈, CoP (2, world), vertical contact force, and how
+# far the CoP is beyond each edge of the support triangle (3, in AXIS_NAMES order, m; > 0 outside).
+_DIAG_BDD, _DIAG_CDD, _DIAG_PSIDD, _DIAG_COP, _DIAG_FZ = slice(0, 2), slice(2, 4), 4, slice(5, 7), 7
+_DIAG_EXCESS = slice(8, 11)
+_NDIAG = 11
+# Layout of the sub-step parameters: command, then (F, G) at the start, middle and end, then dt.
+_NPRM = _NCMD + 18 + 1
+
+
+@dataclass(frozen=True)
+class ReducedPlantConfig:
+    """Options of the reduced-model plant (SI units).
+
+    Attributes:
+        base_velocity_time_constant: τ_b of the wheels' velocity loop, s, in (0, 1].
+        upper_body_time_constant: τ_c of the joints' position loop of the upper-body offset, s, in (0, 1].
+        internal_step: fixed RK4 sub-step, s, in (0, min(0.01, τ_min/2)] with τ_min the smaller time
+            constant (stability and accuracy of the stiff actuator loops).
+        fallen_angle: tilt angle at which the robot is declared fallen (lying), rad, in (0, π/2].
+        clamp_upper_body_to_reach: True to clamp the upper-body offset set-point to the reach box
+            ``robot.limits.upper_body_reach`` of the base frame (the joint limits).
+        clamp_base_velocity: True to clamp the base velocity set-point to ±``robot.limits.base_velocity``
+            per world axis (the wheel motors' speed).
+    """
+
+    base_velocity_time_constant: float = 0.02
+    upper_body_time_constant: float = 0.01
+    internal_step: float = 0.001
+    fallen_angle: float = math.pi / 2 - 0.05
+    clamp_upper_body_to_reach: bool = True
+    clamp_base_velocity: bool = True
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type in ("bool", bool):
+                if not isinstance(value, bool):
+                    raise ConfigError(f"ReducedPlantConfig.{f.name} must be a bool, got {value!r}")
+            elif isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise ConfigError(f"ReducedPlantConfig.{f.name} must be a finite number, got {value!r}")
+        for name in ("base_velocity_time_constant", "upper_body_time_constant"):
+            value = getattr(self, name)
+            if not 0.0 < value <= 1.0:
+                raise ConfigError(f"ReducedPlantConfig.{name} must be in (0, 1] s, got {value!r}")
+        step_max = min(0.01, 0.5 * min(self.base_velocity_time_constant, self.upper_body_time_constant))
+        if not 0.0 < self.internal_step <= step_max:
+            raise ConfigError(
+                f"ReducedPlantConfig.internal_step must be in (0, {step_max:g}] s (at most 0.01 s and half "
+                f"the smaller time constant), got {self.internal_step!r}"
+            )
+        if not 0.0 < self.fallen_angle <= math.pi / 2:
+            raise ConfigError(
+                f"ReducedPlantConfig.fallen_angle must be in (0, pi/2] rad, got {self.fallen_angle!r}"
+            )
+
+
+@dataclass(frozen=True)
+class ContactEvent:
+    """A change of contact recorded by the plant.
+
+    Attributes:
+        t: time of the event, s (touchdown: interpolated inside the sub-step).
+        kind: 'liftoff' (three wheels → two), 'touchdown' (two → three) or 'fall'.
+        axis: the tilt axis concerned.
+        psi_dot: tilt rate at the event, rad/s (touchdown: just before the impact, ≤ 0).
+    """
+
+    t: float
+    kind: Literal["liftoff", "touchdown", "fall"]
+    axis: str
+    psi_dot: float
+
+
+@dataclass
+class _Pushes:
+    """Total force (N) and first height moment Σ z_i F_i (N·m) of the active pushes at one time."""
+
+    force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    height_moment: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @staticmethod
+    def at(pushes: list[Push], t: float) -> _Pushes:
+        total = _Pushes()
+        for push in pushes:
+            f = push.force_at(t)
+            total.force += f
+            total.height_moment += push.height * f
+        return total
+
+
+class _InPlaceFunction:
+    """A CasADi Function of column-vector inputs evaluated in place on preallocated numpy arrays.
+
+    Uses CasADi's zero-copy buffers (``Function.buffer``, CasADi ≥ 3.6) when available: about 1 µs of
+    overhead per call instead of ~50 µs for the numpy → DM conversions of a plain call.
+    """
+
+    def __init__(self, function: ca.Function):
+        self.function = function
+        self.inputs = [np.zeros(function.size1_in(i)) for i in range(function.n_in())]
+        self.output = np.zeros(function.size1_out(0))
+        try:
+            buffer, trigger = function.buffer()
+        except AttributeError:  # older CasADi: plain call
+            self._buffer, self._trigger = None, self._plain_call
+        else:
+            for i, array in enumerate(self.inputs):
+                buffer.set_arg(i, memoryview(array))
+            buffer.set_res(0, memoryview(self.output))
+            self._buffer, self._trigger = buffer, trigger  # the buffer must stay alive
+
+    def _plain_call(self) -> None:
+        self.output[:] = self.function(*self.inputs).full().ravel()
+
+    def __call__(self, *args: np.ndarray) -> np.ndarray:
+        """Copy ``args`` into the input arrays, evaluate, return the output array (overwritten next call)."""
+        for array, value in zip(self.inputs, args, strict=True):
+            array[:] = value
+        self._trigger()
+        return self.output
+
+
+def _hermite_crossing(psi0: float, rate0: float, psi1: float, rate1: float, dt: float) -> tuple[float, float]:
+    """First zero of the cubic Hermite interpolant of ψ on a sub-step and the rate there.
+
+    Returns ``(fraction of the sub-step in [0, 1], ψ̇ at the crossing, rad/s)``; assumes ψ0 ≥ 0 > ψ1.
+    """
+    if psi0 <= 0.0:
+        return 0.0, min(rate0, 0.0)
+
+    def value(s: float) -> float:
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        return h00 * psi0 + h10 * dt * rate0 + h01 * psi1 + h11 * dt * rate1
+
+    lo, hi = 0.0, 1.0
+    # the interpolant may dip below zero before s = 1: find the first sign change on a grid, then bisect
+    for k in range(1, 9):
+        if value(k / 8) < 0.0:
+            lo, hi = (k - 1) / 8, k / 8
+            break
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if value(mid) > 0.0 else (lo, mid)
+    s = 0.5 * (lo + hi)
+    d00, d10 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1
+    d01, d11 = -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+    rate = (d00 * psi0 + d01 * psi1) / dt + d10 * rate0 + d11 * rate1
+    return s, min(rate, 0.0)
+
+
+class ReducedPlant:
+    """Reduced-model simulation backend (see the module docstring for the model).
+
+    Args:
+        robot: the robot (two-mass parameters, wheels, tilt axes, limits).
+        config: plant options; defaults to ``ReducedPlantConfig()``.
+
+    Attributes:
+        name: 'reduced'.
+        last_impact_rate: tilt rate just before the last touchdown, rad/s (≤ 0), None before any.
+        events: every lift-off, touchdown and fall since the last reset, in time order.
+        contact_normal_force: vertical contact force at the current time, N (the model assumes > 0).
+    """
+
+    name = "reduced"
+
+    def __init__(self, robot: Robot, config: ReducedPlantConfig | None = None):
+        self.robot = robot
+        self.config = config if config is not None else ReducedPlantConfig()
+        steps, diags = self._build_functions()
+        self._steppers = {mode: _InPlaceFunction(f) for mode, f in steps.items()}
+        self._diagnosers = {mode: _InPlaceFunction(f) for mode, f in diags.items()}
+        self.last_impact_rate: float | None = None
+        self.events: list[ContactEvent] = []
+        self.contact_normal_force = 0.0
+        self.reset()
+
+    # ------------------------------------------------------------------------------------------
+    # CasADi functions (built once)
+    # ------------------------------------------------------------------------------------------
+
+    def _build_functions(self) -> tuple[dict[str | None, ca.Function], dict[str | None, ca.Function]]:
+        """One RK4 sub-step Function and one diagnostics Function per contact mode.
+
+        Modes: None (three wheels) and each tilt axis. ``step(x, prm) -> [x_next; diag(x_next)]`` with
+        ``prm = [command (5); F0, G0, F_mid, G_mid, F1, G1 (3 each); dt]`` (the diagnostics at the end
+        use F1, G1); ``diag(x, [command (5); F; G]) -> diag`` (see the ``_DIAG_*`` layout).
+        """
+        P = self.robot.params
+        cfg = self.config
+        limits = self.robot.limits
+        tau_b, tau_c = cfg.base_velocity_time_constant, cfg.upper_body_time_constant
+        a_max, v_max = limits.base_acceleration, limits.base_velocity
+        reach_x, reach_y = limits.upper_body_reach
+        poly = self.robot.support_polygon
+
+        x = ca.SX.sym("x", _NX)
+        cmd = ca.SX.sym("cmd", _NCMD)
+        F, G = ca.SX.sym("F", 3), ca.SX.sym("G", 3)
+
+        v_cmd, yaw_rate, ub_vel = cmd[0:2], cmd[2], cmd[3:5]
+        if cfg.clamp_base_velocity:
+            v_cmd = ca.fmin(ca.fmax(v_cmd, -v_max), v_max)
+
+        # actuator model: wheels' velocity loop (base) and joints' position loop (upper-body offset)
+        b_bar, v, offset, offset_ref = x[_B], x[_V], x[_O], x[_OREF]
+        yaw, psi, psi_dot = x[_YAW], x[_PSI], x[_PSID]
+        cy, sy = ca.cos(yaw), ca.sin(yaw)
+        b_dd = ca.fmin(ca.fmax((v_cmd - v) / tau_b, -a_max), a_max)
+        if cfg.clamp_upper_body_to_reach:
+            # at a joint limit the set-point stops moving outward (base frame components)
+            ref_fwd, ref_left = (
+                cy * offset_ref[0] + sy * offset_ref[1],
+                -sy * offset_ref[0] + cy * offset_ref[1],
+            )
+            u_fwd, u_left = cy * ub_vel[0] + sy * ub_vel[1], -sy * ub_vel[0] + cy * ub_vel[1]
+
+            def stop_at_limit(ref: ca.SX, rate: ca.SX, reach: float) -> ca.SX:
+                blocked = ca.logic_or(
+                    ca.logic_and(ref >= reach, rate > 0), ca.logic_and(ref <= -reach, rate < 0)
+                )
+                return ca.if_else(blocked, 0, rate)
+
+            u_fwd, u_left = stop_at_limit(ref_fwd, u_fwd, reach_x), stop_at_limit(ref_left, u_left, reach_y)
+            ub_vel = ca.vertcat(cy * u_fwd - sy * u_left, sy * u_fwd + cy * u_left)
+        offset_dot = (offset_ref - offset) / tau_c
+        offset_dd = (ub_vel - offset_dot) / tau_c
+        c_dd = b_dd + offset_dd
+
+        step_functions: dict[str | None, ca.Function] = {}
+        diag_functions: dict[str | None, ca.Function] = {}
+        for axis in (None, *AXIS_NAMES):
+            if axis is None:  # three wheels: constant heights, CoP anywhere on the ground
+                cop = cop_general_with_push(
+                    P,
+                    ca.vertcat(b_bar, P.l),
+                    ca.vertcat(b_bar + offset, P.h),
+                    ca.vertcat(b_dd, 0),
+                    ca.vertcat(c_dd, 0),
+                    ca.DM.zeros(3),
+                    ca.vertcat(b_bar, 0),
+                    ca.DM([0, 0, 1]),
+                    F,
+                    G,
+                )
+                psi_dd = ca.SX(0)
+                normal_force = P.total_mass * P.g - F[2]
+            else:  # two wheels: exact tilt about the edge
+                geom = self.robot.axis(axis)
+                q = ca.vertcat(b_bar, offset, yaw + geom.normal_angle, psi)
+                q_dot = ca.vertcat(v, offset_dot, yaw_rate, psi_dot)
+                q_dd = ca.vertcat(b_dd, offset_dd, 0)
+                # the pivot is the true edge of the wheel triangle (the polygon offset), not the config's
+                # rounded d: lift-off and pivot then use the same geometry
+                d_edge = float(poly.offsets[AXIS_NAMES.index(axis)])
+                psi_dd, cop, normal_force = tilt_dynamics_exact(P, d_edge, q, q_dot, q_dd, F, G)
+            rel = cop - b_bar
+            cop_base = ca.vertcat(cy * rel[0] + sy * rel[1], -sy * rel[0] + cy * rel[1])
+            excess = ca.mtimes(ca.DM(poly.normals), cop_base) - ca.DM(poly.offsets)
+            x_dot = ca.vertcat(v, b_dd, offset_dot, ub_vel, yaw_rate, psi_dot, psi_dd)
+            diag = ca.vertcat(b_dd, c_dd, psi_dd, cop, normal_force, excess)
+            rhs = ca.Function(f"rhs_{axis}", [x, cmd, F, G], [x_dot, diag])
+
+            xs, prm = ca.SX.sym("xs", _NX), ca.SX.sym("prm", _NPRM)
+            c_s = prm[0:_NCMD]
+            F0, G0, Fm, Gm, F1, G1 = (prm[_NCMD + 3 * k : _NCMD + 3 * k + 3] for k in range(6))
+            dt = prm[_NPRM - 1]
+            k1 = rhs(xs, c_s, F0, G0)[0]
+            k2 = rhs(xs + 0.5 * dt * k1, c_s, Fm, Gm)[0]
+            k3 = rhs(xs + 0.5 * dt * k2, c_s, Fm, Gm)[0]
+            k4 = rhs(xs + dt * k3, c_s, F1, G1)[0]
+            x_next = xs + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            if cfg.clamp_upper_body_to_reach:
+                # joint limits: the offset set-point stays in the reach box of the base frame
+                cn, sn = ca.cos(x_next[_YAW]), ca.sin(x_next[_YAW])
+                ref = x_next[_OREF]
+                fwd = ca.fmin(ca.fmax(cn * ref[0] + sn * ref[1], -reach_x), reach_x)
+                left = ca.fmin(ca.fmax(-sn * ref[0] + cn * ref[1], -reach_y), reach_y)
+                x_next = ca.vertcat(x_next[0:6], cn * fwd - sn * left, sn * fwd + cn * left, x_next[8:])
+            diag_next = rhs(x_next, c_s, F1, G1)[1]
+            step_out = _cse(ca.vertcat(x_next, diag_next))
+            step_functions[axis] = ca.Function(f"step_{axis}", [xs, prm], [step_out])
+            pd = ca.SX.sym("pd", _NCMD + 6)
+            diag_out = _cse(rhs(xs, pd[0:_NCMD], pd[_NCMD : _NCMD + 3], pd[_NCMD + 3 :])[1])
+            diag_functions[axis] = ca.Function(f"diag_{axis}", [xs, pd], [diag_out])
+        return step_functions, diag_functions
+
+    # ------------------------------------------------------------------------------------------
+    # PlantBackend interface
+    # ------------------------------------------------------------------------------------------
+
+    def reset(
+        self,
+        base_velocity: np.ndarray | None = None,
+        yaw: float = 0.0,
+        *,
+        tilt_axis: str | None = None,
+        psi: float = 0.0,
+        psi_dot: float = 0.0,
+    ) -> PlantState:
+        """Start at t = 0 with the base CoM over the origin and the upper body above it.
+
+        Args:
+            base_velocity: initial (vx, vy) of the base and of the upper body, world frame, m/s; the
+                velocity set-point is held at it until the first :meth:`step`.
+            yaw: initial heading of the base, rad.
+            tilt_axis: None to start on three wheels (lifting off at once if the CoP is outside), or
+                an axis name to start tilted about it.
+            psi, psi_dot: initial tilt angle (rad, in [0, fallen_angle)) and rate (rad/s) about
+                ``tilt_axis``; must be zero when ``tilt_axis`` is None.
+        """
+        v0 = np.zeros(2) if base_velocity is None else np.asarray(base_velocity, dtype=float).reshape(-1)
+        if v0.shape != (2,) or not np.all(np.isfinite(v0)):
+            raise ValueError(f"base_velocity must be 2 finite numbers (vx, vy) in m/s, got {base_velocity!r}")
+        for label, value in (("yaw", yaw), ("psi", psi), ("psi_dot", psi_dot)):
+            if not math.isfinite(float(value)):
+                raise ValueError(f"{label} must be a finite number, got {value!r}")
+        if tilt_axis is None:
+            if psi != 0.0 or psi_dot != 0.0:
+                raise ValueError("psi and psi_dot must be 0 when tilt_axis is None (three wheels down)")
+        else:
+            self.robot.axis(tilt_axis)  # raises ValueError naming the allowed names
+            if not 0.0 <= psi < self.config.fallen_angle:
+                raise ValueError(
+                    f"psi must be in [0, fallen_angle = {self.config.fallen_angle:g}) rad, got {psi!r}"
+                )
+        self._x = np.zeros(_NX)
+        self._x[_V] = v0
+        self._x[_YAW] = float(yaw)
+        self._x[_PSI] = float(psi)
+        self._x[_PSID] = float(psi_dot)
+        self._t = 0.0
+        self._axis: str | None = tilt_axis
+        self._fallen = False
+        self._cmd = _command_vector(Command(base_velocity=v0.copy()))
+        self._push_now = _Pushes()
+        self._diag = np.zeros(_NDIAG)
+        self.last_impact_rate = None
+        self.events = []
+        self._refresh_diagnostics()
+        return self.truth()
+
+    def step(self, command: Command, duration: float, pushes: list[Push]) -> PlantState:
+        """Apply ``command`` for ``duration`` s with ``pushes``; return the true state at the end.
+
+        The interval is cut into RK4 sub-steps of ``internal_step`` (a shorter last one when
+        ``duration`` is not a multiple of it); contact changes are handled between sub-steps.
+        """
+        if not (math.isfinite(duration) and duration >= 0.0):
+            raise ValueError(f"duration must be a finite number >= 0 s, got {duration!r}")
+        cmd = _command_vector(command)
+        if not np.all(np.isfinite(cmd)):
+            raise ValueError(f"command must be finite, got {command!r}")
+        self._cmd = cmd
+        t_end = self._t + duration
+        self._push_now = _Pushes.at(pushes, self._t)
+        self._refresh_diagnostics()  # the new command changes the accelerations, hence the CoP
+
+        dt_nominal = self.config.internal_step
+        n_full = int(math.floor(duration / dt_nominal + 1e-9))
+        rest = duration - n_full * dt_nominal
+        n_steps = n_full + (1 if rest > 1e-12 else 0)
+        prm = np.empty(_NPRM)
+        prm[0:_NCMD] = cmd
+        for k in range(n_steps):
+            last = k == n_steps - 1
+            dt = rest if (last and n_steps > n_full) else dt_nominal
+            t0 = self._t
+            t1 = t_end if last else t0 + dt
+            p0 = self._push_now
+            p_mid = _Pushes.at(pushes, t0 + 0.5 * dt) if pushes else p0
+            p1 = _Pushes.at(pushes, t1) if pushes else p0
+            if self._fallen:
+                self._t, self._push_now = t1, p1
+                continue
+            prm[5:8], prm[8:11] = p0.force, p0.height_moment
+            prm[11:14], prm[14:17] = p_mid.force, p_mid.height_moment
+            prm[17:20], prm[20:23] = p1.force, p1.height_moment
+            prm[23] = dt
+            psi_prev, psi_dot_prev = float(self._x[_PSI]), float(self._x[_PSID])
+            out = self._steppers[self._axis](self._x, prm)
+            self._x[:] = out[:_NX]
+            self._diag[:] = out[_NX:]
+            self._t, self._push_now = t1, p1
+            self._after_substep(psi_prev, psi_dot_prev, dt)
+        return self.truth()
+
+    def observe(self) -> PlantState:
+        """Perfect sensing: a copy of the true state."""
+        return self.truth()
+
+    def truth(self) -> PlantState:
+        """The true state at the current time (a fresh object: changing it does not affect the plant)."""
+        x, diag = self._x, self._diag
+        offset_dot = (
+            np.zeros(2) if self._fallen else (x[_OREF] - x[_O]) / self.config.upper_body_time_constant
+        )
+        b = np.array([[x[0], x[2], diag[0]], [x[1], x[3], diag[1]]])
+        c = np.array(
+            [
+                [x[0] + x[4], x[2] + offset_dot[0], diag[2]],
+                [x[1] + x[5], x[3] + offset_dot[1], diag[3]],
+            ]
+        )
+        if self._axis is None:
+            wheels = tuple(self.robot.wheel_positions)
+            psi = (0.0, 0.0, 0.0)
+        else:
+            wheels = tuple(self.robot.axis(self._axis).wheels)
+            psi = (float(x[_PSI]), float(x[_PSID]), float(diag[_DIAG_PSIDD]))
+        return PlantState(
+            t=self._t,
+            b=b,
+            c=c,
+            yaw=float(x[_YAW]),
+            yaw_rate=0.0 if self._fallen else float(self._cmd[2]),
+            tilt_axis=self._axis,
+            psi=psi[0],
+            psi_dot=psi[1],
+            psi_ddot=psi[2],
+            wheels_in_contact=wheels,
+            cop=np.array(diag[_DIAG_COP], dtype=float),
+            push_force=self._push_now.force.copy(),
+            fallen=self._fallen,
+        )
+
+    # ------------------------------------------------------------------------------------------
+    # Contact logic
+    # ------------------------------------------------------------------------------------------
+
+    def _refresh_diagnostics(self) -> None:
+        """Recompute the diagnostics at the current state, command and pushes; on three wheels, lift
+        off if the CoP is outside the support triangle."""
+        if self._fallen:
+            return
+        pd = np.concatenate([self._cmd, self._push_now.force, self._push_now.height_moment])
+        self._diag[:] = self._diagnosers[self._axis](self._x, pd)
+        self.contact_normal_force = float(self._diag[_DIAG_FZ])
+        if self._axis is None:
+            self._check_liftoff()
+
+    def _check_liftoff(self) -> None:
+        """Three wheels: if the CoP is beyond an edge of the (unshrunk) support triangle, start tilting
+        about the edge it is farthest beyond, with ψ = ψ̇ = 0."""
+        excess = self._diag[_DIAG_EXCESS]
+        k = int(np.argmax(excess))
+        if excess[k] <= 0.0:
+            return
+        axis = AXIS_NAMES[k]  # Robot builds the polygon's edges in AXIS_NAMES order
+        self._axis = axis
+        self._x[_PSI] = 0.0
+        self._x[_PSID] = 0.0
+        self.events.append(ContactEvent(t=self._t, kind="liftoff", axis=axis, psi_dot=0.0))
+        self._refresh_diagnostics()
+
+    def _after_substep(self, psi_prev: float, psi_dot_prev: float, dt: float) -> None:
+        """Lift-off, touchdown and fall checks at the end of a sub-step."""
+        self.contact_normal_force = float(self._diag[_DIAG_FZ])
+        if self._axis is None:
+            if max(self._diag[_DIAG_EXCESS]) > 0.0:
+                self._check_liftoff()
+            return
+        psi, psi_dot = float(self._x[_PSI]), float(self._x[_PSID])
+        if psi < 0.0:  # touchdown inside the sub-step: inelastic impact
+            fraction, rate = _hermite_crossing(psi_prev, psi_dot_prev, psi, psi_dot, dt)
+            self.last_impact_rate = rate
+            self.events.append(
+                ContactEvent(
+                    t=self._t - (1.0 - fraction) * dt, kind="touchdown", axis=self._axis, psi_dot=rate
+                )
+            )
+            self._x[_PSI] = 0.0
+            self._x[_PSID] = 0.0
+            self._axis = None
+            self._refresh_diagnostics()
+        elif psi >= self.config.fallen_angle:  # lying on the ground: freeze
+            self._fallen = True
+            self.events.append(ContactEvent(t=self._t, kind="fall", axis=self._axis, psi_dot=psi_dot))
+            cop = self._diag[_DIAG_COP].copy()
+            self._x[_V] = 0.0
+            self._x[_OREF] = self._x[_O]
+            self._x[_PSID] = 0.0
+            self._diag[:] = 0.0
+            self._diag[_DIAG_COP] = cop
+            self.contact_normal_force = 0.0
+
+
+def _command_vector(command: Command) -> np.ndarray:
+    """``[v_cmd (2), yaw rate, upper-body velocity (2)]`` of a :class:`Command` (SI, world frame)."""
+    return np.concatenate(
+        [
+            np.asarray(command.base_velocity, dtype=float).reshape(2),
+            [float(command.yaw_rate)],
+            np.asarray(command.upper_body_velocity, dtype=float).reshape(2),
+        ]
+    )
+
+
+def _cse(expr: ca.SX) -> ca.SX:
+    """Common-subexpression elimination (CasADi ≥ 3.6), or the expression unchanged."""
+    return ca.cse(expr) if hasattr(ca, "cse") else expr
