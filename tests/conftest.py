@@ -27,3 +27,14 @@ def robot(robot_config):
 @pytest.fixture(scope="session")
 def controller():
     return load_controller(CONTROLLER_YAML)
+
+
+@pytest.fixture(scope="session")
+def paper_mpcs(robot, controller):
+    """The MPCs of the paper controller, condensed once for the whole test session (about 4 s)."""
+    from toolbox.controller import build_mpcs
+
+    return build_mpcs(robot, controller)
+
+
+SCENARIOS = ROOT / "scenarios"

@@ -44,6 +44,9 @@ class StubEstimator:
         self.calls.append((psi, psi_dot))
         return self.prediction
 
+    def tilt_acceleration(self, psi: float) -> float:
+        return -3.0  # rad/s², a fixed gravity-only acceleration for rule 3b
+
 
 class StubFactory:
     def __init__(self, prediction: ImpactPrediction = SAFE):
@@ -330,3 +333,24 @@ def test_end_to_end_with_the_paper_estimator() -> None:
     assert decisions[k_land].impact.touchdown_rate == pytest.approx(
         paper_touchdown_rate(states[k_land][1], states[k_land][2], P.l, d, P.g), rel=1e-12
     )
+
+
+def test_no_landing_decision_while_the_measured_acceleration_shows_a_push():
+    """Rule 3b: a safe prediction with ψ̈ above the gravity-only −3.0 + margin 2.0 = −1.0 rad/s² keeps
+    no_tilt (the push still acts); the same state with a passive ψ̈ goes to landing."""
+    sup, _ = make(SAFE)
+    d = sup.update(0.0, 0.02, 0.3, "front", psi_ddot=-0.9)
+    assert d.state == NO_TILT and "still pushed" in d.reason
+    d = sup.update(0.02, 0.02, 0.3, "front", psi_ddot=-1.1)
+    assert d.state == LANDING and sup.transitions[-1].to_state == LANDING
+
+
+def test_a_pushed_unsafe_state_still_goes_to_tilt():
+    sup, _ = make(UNSAFE)
+    assert sup.update(0.0, 0.02, 0.3, "front", psi_ddot=5.0).state == TILT
+
+
+def test_the_push_check_can_be_disabled():
+    cfg = CFG.model_copy(update={"external_force_margin": None})
+    sup, _ = make(SAFE, cfg=cfg)
+    assert sup.update(0.0, 0.02, 0.3, "front", psi_ddot=5.0).state == LANDING

@@ -2,7 +2,9 @@
 
 Subcommands:
 
-* ``toolbox plan``: one MPC solve, inspectable (``--json`` for a machine-readable plan).
+* ``toolbox plan``: one MPC solve, inspectable (``--json`` for a machine-readable plan);
+* ``toolbox run SCENARIO``: a closed-loop scenario; summary, log and plots to ``reports/<name>/``;
+* ``toolbox validate FILE``: check a scenario (and the configs it names) or a config file.
 
 Every user error (bad config, malformed state, unknown mode, sampling period near T_crit) prints one
 line ``toolbox: error: …`` on stderr and exits with status 2; no traceback.
@@ -12,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -87,6 +90,67 @@ def _print_plan(plan) -> None:
             )
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    from .runner import run_scenario, write_results
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("reports") / scenario.name
+    _check_writable(out)
+    result = run_scenario(scenario, backend=args.backend, progress=not args.no_progress)
+    paths = write_results(result, scenario, out)
+    s = result.summary
+    outcome = "recovered" if s["recovered"] else ("FELL" if s["fell"] else "not recovered")
+    states = " -> ".join(f"{x['state']}@{x['t']:.2f}s" for x in s["states"])
+    impact = "none" if s["psi_dot_impact"] is None else f"{s['psi_dot_impact']:.3f} rad/s"
+    print(f"{scenario.name} [{s['backend']}]: {outcome}; states {states}; tilt axes {s['tilt_axes'] or '-'}")
+    print(
+        f"  psi_max {s['psi_max']:.3f} rad, psi_dot_d {s['psi_dot_d']:.3f} rad/s, impact {impact}, "
+        f"l_r {s['l_r']:.2f} m, b_dot_max {s['b_dot_max']:.2f} m/s, "
+        f"{s['realtime_factor']:.1f}x real time"
+    )
+    print(f"  wrote {paths['summary']}, {paths['log']}, {paths['plots']}")
+    return 0
+
+
+def _check_writable(folder: Path) -> None:
+    """Fail before running if ``folder`` cannot be created or written."""
+    probe = folder
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK):
+        raise ToolboxError(f"--out {folder}: not a writable folder ({probe} is not writable)")
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    import yaml
+
+    from .config import load_controller, load_robot
+    from .scenario import load_scenario
+
+    path = Path(args.file)
+    try:
+        data = yaml.safe_load(path.read_text()) if path.is_file() else None
+    except yaml.YAMLError:
+        data = None
+    keys = set(data) if isinstance(data, dict) else set()
+    if {"robot", "controller"} <= keys:
+        s = load_scenario(path)
+        print(
+            f"{path}: valid scenario '{s.name}' ({len(s.spec.pushes)} push(es), {s.spec.duration} s, "
+            f"backend {s.spec.backend})"
+        )
+    elif "horizon" in keys:
+        load_controller(path)
+        print(f"{path}: valid controller config")
+    elif "wheels" in keys:
+        load_robot(path)
+        print(f"{path}: valid robot config")
+    else:
+        load_scenario(path)  # reports the missing fields of a scenario, or the file/YAML error
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="toolbox", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -106,6 +170,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print the plan as one JSON object")
     p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser("run", help="run a scenario (closed loop) and write its report")
+    p.add_argument("scenario", help="scenario file (YAML), e.g. scenarios/medium_push.yaml")
+    p.add_argument(
+        "--backend", choices=["reduced", "pybullet"], help="simulation backend (default: the scenario's)"
+    )
+    p.add_argument("--out", help="output folder (default: reports/<scenario name>/)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("validate", help="validate a scenario or config file")
+    p.add_argument("file", help="scenario, robot config or controller config (YAML)")
+    p.set_defaults(func=cmd_validate)
     return parser
 
 

@@ -212,6 +212,13 @@ class SupervisorConfig(_Strict):
         description="Time on three wheels before landing returns to no tilt, s."
     )
     fallen_angle: PositiveFloat = Field(description="ψ beyond which the robot is declared fallen, rad.")
+    external_force_margin: float | None = Field(
+        default=2.0,
+        ge=0.0,
+        description="rad/s²: from no_tilt, a safe landing is not concluded while the measured ψ̈ exceeds "
+        "the estimator's gravity-only tilt acceleration by more than this (a push still acts); null "
+        "disables the check.",
+    )
     impact_estimator: Literal["paper", "exact_rotation"] = Field(
         default="paper", description="'paper': (28)–(31); 'exact_rotation': from the exact model (3)."
     )

@@ -67,6 +67,10 @@ class ImpactEstimator(Protocol):
         """Predict the passive touchdown from the tilt state (ψ, ψ̇) about one axis."""
         ...
 
+    def tilt_acceleration(self, psi: float) -> float:
+        """The gravity-only tilt acceleration the estimator assumes at ψ, rad/s²."""
+        ...
+
 
 def _checked_state(psi: float, psi_dot: float) -> tuple[float, float]:
     """Validate (ψ, ψ̇); a negative ψ (sensor noise: the tilt angle is ≥ 0 by definition) becomes 0."""

@@ -21,6 +21,10 @@ touchdown rate with |ψ̇_td| above the limit):
 3. 'no_tilt': a tilt is detected when ``axis`` is not None and (ψ > ``tilt_detection_angle`` or
    ψ̇ > ``tilt_detection_rate``). Then ψ̇ > ψ̇_l → 'tilt'; otherwise the estimator decides: unsafe
    (|ψ̇_td| > ψ̇_lim) → 'tilt', else → 'landing'.
+   3b. The estimators assume gravity alone. If the measured ψ̈ is given and exceeds the estimator's
+   gravity-only tilt acceleration by more than ``external_force_margin``, an external force (the push)
+   is still acting: the safe landing is not concluded yet and the state stays 'no_tilt' (an unsafe
+   prediction still goes to 'tilt'). Without this, a push detected early goes no_tilt → landing → tilt.
 4. 'tilt' → 'landing' when ψ̇ ≤ ψ̇_l and the estimator predicts a touchdown with |ψ̇_td| ≤ ψ̇_lim.
 5. 'landing' → 'tilt' (hysteresis) when ψ > ``tilt_detection_angle`` and (ψ̇ > ψ̇_l, or no touchdown,
    or |ψ̇_td| > ψ̇_lim + ``retilt_rate_margin``, by default ``tilt_detection_rate``).
@@ -142,8 +146,14 @@ class Supervisor:
 
     # ------------------------------------------------------------------------------------------------
 
-    def update(self, t: float, psi: float, psi_dot: float, axis: str | None) -> SupervisorDecision:
-        """One supervisor step at time ``t`` (s) with the tilt state (ψ rad, ψ̇ rad/s) about ``axis``."""
+    def update(
+        self, t: float, psi: float, psi_dot: float, axis: str | None, psi_ddot: float | None = None
+    ) -> SupervisorDecision:
+        """One supervisor step at time ``t`` (s) with the tilt state (ψ rad, ψ̇ rad/s) about ``axis``.
+
+        ``psi_ddot`` (rad/s², optional) is the measured tilt acceleration; when given, a safe landing is
+        not concluded from 'no_tilt' while it shows an external force (rule 3b).
+        """
         t, psi, psi_dot = float(t), float(psi), float(psi_dot)
         if not (math.isfinite(t) and math.isfinite(psi) and math.isfinite(psi_dot)):
             raise StateError(
@@ -165,7 +175,7 @@ class Supervisor:
             )
 
         if self.state == NO_TILT:
-            return self._from_no_tilt(t, psi, psi_dot, axis)
+            return self._from_no_tilt(t, psi, psi_dot, axis, psi_ddot)
         if axis is not None:
             self.axis = axis
         if self.state == TILT:
@@ -174,7 +184,9 @@ class Supervisor:
 
     # ------------------------------------------------------------------------------------------------
 
-    def _from_no_tilt(self, t: float, psi: float, psi_dot: float, axis: str | None) -> SupervisorDecision:
+    def _from_no_tilt(
+        self, t: float, psi: float, psi_dot: float, axis: str | None, psi_ddot: float | None
+    ) -> SupervisorDecision:
         cfg = self.cfg
         if not cfg.enabled:
             return self._stay(None, "supervisor disabled: baseline controller of [1]", axis)
@@ -198,6 +210,16 @@ class Supervisor:
             return self._go(
                 t, TILT, axis, pred, f"{axis}: {detected}, {_describe(pred)}, |.| > psi_dot_lim {lim:.2f}"
             )
+        margin = cfg.external_force_margin
+        if psi_ddot is not None and margin is not None:
+            passive = self.estimator(axis).tilt_acceleration(psi)
+            if psi_ddot > passive + margin:
+                return self._stay(
+                    pred,
+                    f"{axis}: {detected}, {_describe(pred)} but psi_ddot {psi_ddot:.2f} > passive "
+                    f"{passive:.2f} + external_force_margin {margin:.2f}: still pushed, landing not decided",
+                    axis,
+                )
         return self._go(
             t, LANDING, axis, pred, f"{axis}: {detected}, {_describe(pred)}, |.| <= psi_dot_lim {lim:.2f}"
         )

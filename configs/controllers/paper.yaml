@@ -28,7 +28,8 @@ supervisor:                   # Fig. 4
   landed_angle: 0.005         # rad
   settle_time: 0.1            # s on three wheels before leaving landing
   fallen_angle: 0.45          # rad: beyond any recoverable tilt of Pepper (paper max 0.32)
-  impact_estimator: paper     # (28)-(31)
+  external_force_margin: 2.0 # rad/s^2: no landing decision while psi_ddot shows a push
+  impact_estimator: exact_rotation  # energy of the exact rotation (3); "paper" = (28)-(31)
 solver:
   backend: daqp               # daqp | clarabel | qpoases
   primal_tolerance: 1.0e-9

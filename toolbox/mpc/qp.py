@@ -142,20 +142,31 @@ def _soften(d: QpDefinition) -> QpDefinition:
     return QpDefinition(d.name + "_soft", x, d.p, objective, groups, d.outputs, lbx, ubx, w, x_decision=d.x)
 
 
-def _precondition(d: QpDefinition) -> tuple[QpDefinition, np.ndarray]:
+def _constant_hessian(d: QpDefinition) -> np.ndarray:
+    """The Hessian of ``d``'s objective; ValueError unless it is constant (a QP)."""
+    H = ca.hessian(d.objective, d.x)[0]
+    if ca.depends_on(H, d.x) or ca.depends_on(H, d.p):
+        raise ValueError(f"{d.name}: the objective must be quadratic in x with a constant Hessian")
+    return np.array(ca.Function("H", [], [H])()["o0"].full())
+
+
+def _precondition(d: QpDefinition, H: np.ndarray) -> tuple[QpDefinition, np.ndarray]:
     """Rewrite ``d`` in the variables ``z = R x`` where ``H = Rᵀ R`` (Cholesky), so that its Hessian
     is the identity.
 
     Active-set solvers that factorise the Hessian and form ``A R⁻¹`` at every call (DAQP does) then
     skip most of their set-up. Simple bounds on ``x`` become constraint rows. The constants of
     ``A R⁻¹`` are folded by CasADi when the expressions are built, so the per-step cost is unchanged.
-    Returns the new definition and ``R⁻¹`` (``x = R⁻¹ z``).
+    Returns the new definition and ``R⁻¹`` (``x = R⁻¹ z``); ``H`` is the Hessian of ``d``.
     """
     n = int(d.x.numel())
-    H = np.array(ca.evalf(ca.substitute(ca.hessian(d.objective, d.x)[0], d.p, ca.DM.zeros(d.p.numel()))))
     R = np.linalg.cholesky(H).T
     Rinv = np.linalg.solve(R, np.eye(n))
     Rinv[np.abs(Rinv) < 1e-300] = 0.0
+    # R⁻ᵀ H R⁻¹ = I up to rounding; the exact identity lets DAQP take its diagonal-Hessian path
+    dev = float(np.abs(Rinv.T @ H @ Rinv - np.eye(n)).max())
+    if dev > 1e-8:
+        raise ValueError(f"{d.name}: preconditioned Hessian deviates from identity by {dev:.1e}")
     z = ca.SX.sym("z", n)
     x_of_z = ca.mtimes(ca.DM(Rinv), z)
 
@@ -204,20 +215,12 @@ def condense(d: QpDefinition, soft: bool = False, precondition: bool = False) ->
     if soft:
         d = _soften(d)
     x_from_z = None
+    H_num = _constant_hessian(d)
     if precondition:
-        d, x_from_z = _precondition(d)
+        d, x_from_z = _precondition(d, H_num)
+        H_num = np.eye(int(d.x.numel()))
     x, p = d.x, d.p
     n = int(x.numel())
-    H = ca.hessian(d.objective, x)[0]
-    if ca.depends_on(H, x) or ca.depends_on(H, p):
-        raise ValueError(f"{d.name}: the objective must be quadratic in x with a constant Hessian")
-    H_num = np.array(ca.Function("H", [], [H])()["o0"].full())
-    if precondition:
-        # R⁻ᵀ H R⁻¹ = I up to rounding; the exact identity lets DAQP take its diagonal-Hessian path
-        dev = float(np.abs(H_num - np.eye(n)).max())
-        if dev > 1e-8:
-            raise ValueError(f"{d.name}: preconditioned Hessian deviates from identity by {dev:.1e}")
-        H_num = np.eye(n)
     grad0 = ca.substitute(ca.gradient(d.objective, x), x, ca.DM.zeros(n))
 
     g_all = ca.vertcat(*[g.expr for g in d.constraints]) if d.constraints else ca.SX(0, 1)

@@ -57,11 +57,12 @@ class Mpc:
         self.robot, self.ctrl = robot, ctrl
         self.mode, self.axis = mode, axis if mode != "no_tilt" else None
         d = definition(robot, ctrl, mode, axis)
-        self.hard = condense(d)
         self.backend_name = backend
         # DAQP re-factorises the Hessian at every call: give it the problem in Cholesky variables
         pre = backend == "daqp"
-        self._hard = make_backend(condense(d, precondition=True) if pre else self.hard, backend, ctrl)
+        #: the condensed hard QP as the backend solves it (in z = R x when preconditioned)
+        self.hard = condense(d, precondition=pre)
+        self._hard = make_backend(self.hard, backend, ctrl)
         self._soft = make_backend(condense(d, soft=True, precondition=pre), backend, ctrl)
         self.frame_angle_offset = robot.axis(axis).normal_angle if mode == "tilt" else None
         self.N, self.T = ctrl.horizon, ctrl.sampling_period
@@ -117,6 +118,8 @@ class Mpc:
 
     def _hard_violation(self, x: np.ndarray, p: np.ndarray) -> float:
         q, A, lba, uba, lbx, ubx = self.hard.qp_data(p)
+        if self.hard.x_from_z is not None:
+            x = np.linalg.solve(self.hard.x_from_z, x)  # the QP's own variables z = R x
         return max_violation(
             x, A.full(), lba.full().ravel(), uba.full().ravel(), lbx.full().ravel(), ubx.full().ravel()
         )

@@ -1,0 +1,9 @@
+# A push from the front, slightly from the left: the robot tilts backward about its right edge.
+name: front_push
+description: Standing still, pushed from the front-left toward the back wheel
+robot: ../configs/robots/pepper.yaml
+controller: ../configs/controllers/paper.yaml
+backend: reduced
+duration: 3.0
+pushes:
+  - {force: [-120.0, -30.0, 0.0], height: 0.9, start: 0.2, duration: 0.2, profile: half_sine}

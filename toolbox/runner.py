@@ -1,0 +1,271 @@
+"""Run a scenario: the closed loop of a plant backend and the controller, its log and its summary.
+
+:func:`run_scenario` steps the loop at the controller's ``resolve_period``: observe → controller step
+→ plant step (with the pushes). Everything is logged at the control rate (truth and what the
+controller saw, side by side); :func:`summarize` reduces the log to the figures of the paper's Fig. 8
+and more. :func:`write_results` writes ``summary.json``, ``log.npz`` and the plots atomically.
+
+Summary fields (SI units):
+
+* ``recovered``: not fallen, and the run ends on three wheels in the supervisor state 'no_tilt';
+* ``fell``: the plant fell or the supervisor reached 'fallen';
+* ``states``: supervisor states visited, in order, with entry times;
+* ``tilt_axes``: the tilt axes the robot actually pivoted about (plant truth), in order;
+* ``psi_dot_d``: true tilt rate at the end of the disturbance (last push end), rad/s;
+* ``t_d``: duration of the disturbance (first push start to last push end), s;
+* ``l_r``: travelled length of the base from the push start to the end of the run, m;
+* ``b_dot_max``: largest base speed after the push start, m/s;
+* ``psi_max``: largest tilt angle, rad;
+* ``psi_dot_impact``: tilt rate just before the largest-rate touchdown after the push, rad/s (≤ 0),
+  null if the robot never came back down;
+* ``fallbacks``: count of MPC solves by fallback kind; ``solve_time_s``: median, p90, max of the
+  controller step (supervisor + MPC + commands);
+* ``realtime_factor``: simulated time over wall time of the loop.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import atomic
+from .config import AXIS_NAMES
+from .controller import Controller, MpcSet
+from .exceptions import ToolboxError
+from .mpc.plan import FALLBACKS
+from .mpc.state import References
+from .plants.base import PlantBackend, Push
+from .robot import Robot
+from .scenario import Scenario
+from .supervisor import STATES
+
+AXIS_CODE = {None: -1, **{a: i for i, a in enumerate(AXIS_NAMES)}}
+STATE_CODE = {s: i for i, s in enumerate(STATES)}
+FALLBACK_CODE = {f: i for i, f in enumerate(FALLBACKS)}
+
+
+def make_plant(name: str, robot: Robot, **options: Any) -> PlantBackend:
+    """The simulation backend ``name`` ('reduced' or 'pybullet') for ``robot``."""
+    if name == "reduced":
+        from .plants.reduced import ReducedPlant
+
+        return ReducedPlant(robot, **options)
+    if name == "pybullet":
+        try:
+            from .plants.pybullet_plant import PybulletPlant
+        except ImportError as exc:
+            raise ToolboxError(f"backend 'pybullet' is not available: {exc}") from None
+        return PybulletPlant(robot, **options)
+    raise ToolboxError(f"backend must be one of ['reduced', 'pybullet'], got {name!r}")
+
+
+@dataclass
+class RunResult:
+    """Outcome of one run: the summary and the log (arrays indexed by control step)."""
+
+    summary: dict[str, Any]
+    log: dict[str, np.ndarray]
+
+
+def run_scenario(
+    scenario: Scenario,
+    backend: str | None = None,
+    progress: bool = False,
+    plant_options: dict[str, Any] | None = None,
+    mpcs: MpcSet | None = None,
+) -> RunResult:
+    """Run ``scenario`` on ``backend`` (default: the scenario's); see the module docstring.
+
+    ``mpcs`` (from :func:`toolbox.controller.build_mpcs` for the scenario's robot and controller
+    config) skips building the MPCs, e.g. for many runs of one configuration.
+    """
+    spec = scenario.spec
+    robot = Robot(scenario.robot_config)
+    ctrl_cfg = scenario.controller_config
+    backend = backend or spec.backend
+    plant = make_plant(backend, robot, **(plant_options or {}))
+    pushes = [Push(tuple(p.force), p.height, p.start, p.duration, p.profile) for p in spec.pushes]
+    refs = References(base_velocity=np.array(spec.reference.base_velocity, float))
+    controller = Controller(
+        robot, ctrl_cfg, references=refs, yaw_rate_reference=spec.reference.yaw_rate, mpcs=mpcs
+    )
+    dt = ctrl_cfg.resolve_period
+    n = int(round(spec.duration / dt))
+    plant.reset(base_velocity=np.array(spec.initial.base_velocity, float), yaw=spec.initial.yaw)
+    log = _Log(n + 1)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n, desc=spec.name, unit="step", leave=False)
+    wall0 = time.perf_counter()
+    out = None
+    for k in range(n):
+        t = k * dt
+        seen = plant.observe()
+        out = controller.step(t, seen)
+        log.record(k, t, plant.truth(), seen, out)
+        plant.step(out.command, dt, pushes)
+        if bar is not None:
+            bar.update(1)
+    wall = time.perf_counter() - wall0
+    final = plant.truth()
+    log.record(n, n * dt, final, plant.observe(), out)
+    if bar is not None:
+        bar.close()
+    arrays = log.arrays()
+    impacts = [e for e in getattr(plant, "events", []) if getattr(e, "kind", "") == "touchdown"]
+    summary = summarize(scenario, backend, arrays, controller, impacts, wall)
+    return RunResult(summary, arrays)
+
+
+class _Log:
+    """Preallocated arrays for the control-rate log."""
+
+    def __init__(self, n: int):
+        z = np.zeros
+        self.a: dict[str, np.ndarray] = {
+            "t": z(n),
+            "b": z((n, 2, 3)),
+            "c": z((n, 2, 3)),
+            "yaw": z(n),
+            "psi": z(n),
+            "psi_dot": z(n),
+            "psi_ddot": z(n),
+            "tilt_axis": np.full(n, -1, int),
+            "wheels_in_contact": z(n, int),
+            "cop": z((n, 2)),
+            "push_force": z((n, 3)),
+            "fallen": z(n, bool),
+            "observed_psi": z(n),
+            "observed_psi_dot": z(n),
+            "observed_tilt_axis": np.full(n, -1, int),
+            "state": z(n, int),
+            "controller_axis": np.full(n, -1, int),
+            "impact_rate_estimate": np.full(n, np.nan),
+            "command_base_velocity": z((n, 2)),
+            "command_upper_body_velocity": z((n, 2)),
+            "fallback": np.full(n, -1, int),
+            "step_time_s": np.full(n, np.nan),
+        }
+
+    def record(self, k: int, t: float, truth, seen, out) -> None:
+        a = self.a
+        a["t"][k] = t
+        a["b"][k], a["c"][k] = truth.b, truth.c
+        a["yaw"][k] = truth.yaw
+        a["psi"][k], a["psi_dot"][k], a["psi_ddot"][k] = truth.psi, truth.psi_dot, truth.psi_ddot
+        a["tilt_axis"][k] = AXIS_CODE[truth.tilt_axis]
+        a["wheels_in_contact"][k] = len(truth.wheels_in_contact)
+        a["cop"][k], a["push_force"][k], a["fallen"][k] = truth.cop, truth.push_force, truth.fallen
+        a["observed_psi"][k], a["observed_psi_dot"][k] = seen.psi, seen.psi_dot
+        a["observed_tilt_axis"][k] = AXIS_CODE[seen.tilt_axis]
+        if out is None:
+            return
+        a["state"][k] = STATE_CODE[out.state]
+        a["controller_axis"][k] = AXIS_CODE[out.axis]
+        if out.impact is not None and out.impact.touchdown:
+            a["impact_rate_estimate"][k] = out.impact.touchdown_rate
+        a["command_base_velocity"][k] = out.command.base_velocity
+        a["command_upper_body_velocity"][k] = out.command.upper_body_velocity
+        if out.plan is not None:
+            a["fallback"][k] = FALLBACK_CODE[out.plan.fallback]
+        a["step_time_s"][k] = out.step_time_s
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return self.a
+
+
+def _touchdowns_from_log(a: dict[str, np.ndarray]) -> list[tuple[float, float]]:
+    """(t, rate just before) for every tilted → flat transition of the true contact state."""
+    tilted = a["tilt_axis"] >= 0
+    idx = np.where(tilted[:-1] & ~tilted[1:])[0]
+    return [(float(a["t"][i + 1]), float(min(a["psi_dot"][i], 0.0))) for i in idx if not a["fallen"][i + 1]]
+
+
+def summarize(
+    scenario: Scenario,
+    backend: str,
+    a: dict[str, np.ndarray],
+    controller: Controller,
+    impacts: list,
+    wall_time: float,
+) -> dict[str, Any]:
+    """The summary of a run (see the module docstring for the fields)."""
+    spec = scenario.spec
+    t = a["t"]
+    if spec.pushes:
+        push_start = min(p.start for p in spec.pushes)
+        push_end = max(p.start + p.duration for p in spec.pushes)
+    else:
+        push_start = push_end = 0.0
+    after = t >= push_start
+    fell = bool(a["fallen"].any()) or controller.supervisor.state == "fallen"
+    final_state = controller.supervisor.state
+    recovered = (not fell) and final_state == "no_tilt" and a["tilt_axis"][-1] < 0
+    transitions = controller.supervisor.transitions
+    states = [{"state": "no_tilt", "t": 0.0}] + [
+        {"state": tr.to_state, "t": round(float(tr.t), 6), "reason": tr.reason} for tr in transitions
+    ]
+    axes = []
+    for code in a["tilt_axis"]:
+        if code >= 0 and (not axes or axes[-1] != AXIS_NAMES[code]):
+            axes.append(AXIS_NAMES[code])
+    k_end = int(np.searchsorted(t, push_end, side="left"))
+    k_end = min(k_end, len(t) - 1)
+    pos = a["b"][:, :, 0]
+    steps = np.linalg.norm(np.diff(pos[after], axis=0), axis=1) if after.sum() > 1 else np.zeros(0)
+    speed = np.linalg.norm(a["b"][:, :, 1], axis=1)
+    if impacts:
+        rates = [(e.t, e.psi_dot) for e in impacts if e.t >= push_start]
+    else:
+        rates = [(tt, r) for tt, r in _touchdowns_from_log(a) if tt >= push_start]
+    impact = min((r for _, r in rates), default=None)
+    fb = a["fallback"][a["fallback"] >= 0]
+    counts = Counter(FALLBACKS[i] for i in fb)
+    st = a["step_time_s"][np.isfinite(a["step_time_s"])]
+    sim_time = float(t[-1])
+    return {
+        "scenario": spec.name,
+        "backend": backend,
+        "recovered": bool(recovered),
+        "fell": fell,
+        "final_state": final_state,
+        "states": states,
+        "tilt_axes": axes,
+        "psi_dot_d": float(a["psi_dot"][k_end]),
+        "t_d": float(push_end - push_start),
+        "l_r": float(steps.sum()),
+        "b_dot_max": float(speed[after].max()) if after.any() else 0.0,
+        "psi_max": float(a["psi"].max()),
+        "psi_dot_impact": None if impact is None else float(impact),
+        "fallbacks": {k: int(counts.get(k, 0)) for k in FALLBACKS},
+        "solve_time_s": {
+            "median": float(np.median(st)) if st.size else None,
+            "p90": float(np.percentile(st, 90)) if st.size else None,
+            "max": float(st.max()) if st.size else None,
+        },
+        "duration_s": sim_time,
+        "wall_time_s": float(wall_time),
+        "realtime_factor": float(sim_time / wall_time) if wall_time > 0 else math.inf,
+        "psi_dot_impact_limit": controller.config.supervisor.psi_dot_impact_limit,
+    }
+
+
+def write_results(result: RunResult, scenario: Scenario, out_dir: str | Path) -> dict[str, Path]:
+    """Write ``summary.json``, ``log.npz`` and ``plots.png`` into ``out_dir`` (atomically each)."""
+    from .plots import plot_run
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"log": out / "log.npz", "plots": out / "plots.png", "summary": out / "summary.json"}
+    atomic.write_npz(paths["log"], result.log)
+    atomic.write_bytes(paths["plots"], plot_run(result.log, result.summary, scenario))
+    atomic.write_json(paths["summary"], result.summary)  # last: its presence means the run is complete
+    return paths

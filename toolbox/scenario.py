@@ -1,0 +1,143 @@
+"""Scenario files (``scenarios/*.yaml``): which robot and controller, which backend, which pushes.
+
+A scenario is validated like the configs (unknown keys, wrong types, out-of-range values: one line
+naming the field and the range). Paths to the robot and controller configs are relative to the
+scenario file. Example::
+
+    name: medium_push
+    robot: ../configs/robots/pepper.yaml
+    controller: ../configs/controllers/paper.yaml
+    controller_overrides: {}          # deep-merged into the controller config
+    backend: reduced                  # reduced | pybullet
+    duration: 3.0                     # s
+    initial: {base_velocity: [0.0, 0.0], yaw: 0.0}
+    reference: {base_velocity: [0.0, 0.0], yaw_rate: 0.0}
+    pushes:
+      - {force: [45.0, 0.0, 0.0], height: 0.9, start: 0.2, duration: 0.2, profile: half_sine}
+
+Forces are in the world frame (N), heights above the ground (m), times in s.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .config import (
+    ControllerConfig,
+    RobotConfig,
+    _format_validation_error,
+    _read_yaml,
+    load_robot,
+    parse_controller,
+)
+from .exceptions import ConfigError
+
+BACKEND_NAMES: tuple[str, ...] = ("reduced", "pybullet")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class PushSpec(_Strict):
+    """One push on the upper body."""
+
+    force: tuple[float, float, float] = Field(description="Peak force (fx, fy, fz), world frame, N.")
+    height: float = Field(gt=0.0, le=3.0, description="Height of the application point above the ground, m.")
+    start: float = Field(ge=0.0, description="Start time, s.")
+    duration: float = Field(gt=0.0, le=60.0, description="Duration, s (> 0).")
+    profile: Literal["constant", "ramp", "half_sine"] = Field(default="constant", description="Time profile.")
+
+
+class InitialSpec(_Strict):
+    """State at t = 0: standing on three wheels at the origin."""
+
+    base_velocity: tuple[float, float] = Field(default=(0.0, 0.0), description="(vx, vy), world frame, m/s.")
+    yaw: float = Field(default=0.0, description="Heading, rad.")
+
+
+class ReferenceSpec(_Strict):
+    """References of the no-tilt MPC over the whole run."""
+
+    base_velocity: tuple[float, float] = Field(default=(0.0, 0.0), description="(vx, vy), world frame, m/s.")
+    yaw_rate: float = Field(default=0.0, ge=-5.0, le=5.0, description="Yaw rate, rad/s.")
+
+
+class ScenarioSpec(_Strict):
+    """A scenario file, validated."""
+
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$", description="Name; default output folder.")
+    description: str = Field(default="", description="Free text, shown in reports.")
+    robot: str = Field(description="Robot config, path relative to the scenario file.")
+    controller: str = Field(description="Controller config, path relative to the scenario file.")
+    controller_overrides: dict[str, Any] = Field(
+        default_factory=dict, description="Deep-merged into the controller config before validation."
+    )
+    backend: Literal["reduced", "pybullet"] = Field(default="reduced", description="Simulation backend.")
+    duration: float = Field(gt=0.0, le=600.0, description="Simulated time, s.")
+    initial: InitialSpec = Field(default_factory=InitialSpec)
+    reference: ReferenceSpec = Field(default_factory=ReferenceSpec)
+    pushes: list[PushSpec] = Field(default_factory=list, description="External pushes.")
+
+    @model_validator(mode="after")
+    def _pushes_inside_run(self) -> ScenarioSpec:
+        for i, p in enumerate(self.pushes):
+            if p.start >= self.duration:
+                raise ValueError(f"pushes.{i}.start = {p.start} s must be < duration = {self.duration} s")
+        return self
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A loaded scenario with its configs resolved and validated."""
+
+    spec: ScenarioSpec
+    path: Path
+    robot_config: RobotConfig
+    controller_config: ControllerConfig
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+
+def deep_merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``base`` with ``overrides`` merged in (nested dicts merged, other values replaced)."""
+    out = copy.deepcopy(base)
+    for k, v in overrides.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def parse_scenario(data: dict[str, Any], path: Path) -> Scenario:
+    """Validate a scenario dict read from ``path`` and load the configs it names."""
+    source = str(path)
+    try:
+        spec = ScenarioSpec.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_format_validation_error(source, err)) from None
+    folder = path.parent
+    robot_path = (folder / spec.robot).resolve()
+    ctrl_path = (folder / spec.controller).resolve()
+    for field, p in (("robot", robot_path), ("controller", ctrl_path)):
+        if not p.is_file():
+            raise ConfigError(f"{source}: field '{field}': config file not found: {p}")
+    robot_config = load_robot(robot_path)
+    ctrl_data = deep_merge(_read_yaml(ctrl_path), spec.controller_overrides)
+    where = f"{ctrl_path} with the overrides of {source}" if spec.controller_overrides else str(ctrl_path)
+    controller_config = parse_controller(ctrl_data, where)
+    return Scenario(spec, path, robot_config, controller_config)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate ``path``; raises :class:`~toolbox.exceptions.ConfigError` with one line."""
+    p = Path(path)
+    return parse_scenario(_read_yaml(p), p)
