@@ -97,6 +97,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("reports") / scenario.name
     _check_writable(out)
+    if scenario.spec.campaign is not None:
+        return _run_campaign(scenario, out, args)
     result = run_scenario(scenario, backend=args.backend, progress=not args.no_progress)
     paths = write_results(result, scenario, out)
     s = result.summary
@@ -110,6 +112,24 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{s['realtime_factor']:.1f}x real time"
     )
     print(f"  wrote {paths['summary']}, {paths['log']}, {paths['plots']}")
+    return 0
+
+
+def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
+    from .campaign import run_campaign
+
+    backend = args.backend or scenario.spec.backend
+    summaries = run_campaign(
+        scenario.data, scenario.path, scenario.spec.campaign, out, backend, progress=not args.no_progress,
+        workers=args.workers,
+    )
+    recovered = sum(1 for s in summaries if s["recovered"])
+    print(f"{scenario.name} [{backend}]: {len(summaries)} runs, {recovered} recovered")
+    for s in summaries:
+        impact = "-" if s["psi_dot_impact"] is None else f"{s['psi_dot_impact']:.2f}"
+        print(f"  {s['run']:<24} {'recovered' if s['recovered'] else 'FELL' if s['fell'] else 'not recovered':<13}"
+              f" psi_dot_d {s['psi_dot_d']:.2f} psi_max {s['psi_max']:.3f} impact {impact} l_r {s['l_r']:.2f}")
+    print(f"  wrote {out / 'report.md'}, {out / 'report.png'}, {out / 'results.json'}, {out / 'runs'}/")
     return 0
 
 
@@ -178,6 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", help="output folder (default: reports/<scenario name>/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--workers", type=int, help="processes for a campaign (default: the machine's cores)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("validate", help="validate a scenario or config file")

@@ -27,6 +27,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from .campaign import CampaignSpec
 from .config import (
     ControllerConfig,
     RobotConfig,
@@ -83,6 +84,9 @@ class ScenarioSpec(_Strict):
     initial: InitialSpec = Field(default_factory=InitialSpec)
     reference: ReferenceSpec = Field(default_factory=ReferenceSpec)
     pushes: list[PushSpec] = Field(default_factory=list, description="External pushes.")
+    campaign: CampaignSpec | None = Field(
+        default=None, description="Many runs of this scenario (see toolbox.campaign); null for one run."
+    )
 
     @model_validator(mode="after")
     def _pushes_inside_run(self) -> ScenarioSpec:
@@ -94,12 +98,13 @@ class ScenarioSpec(_Strict):
 
 @dataclass(frozen=True)
 class Scenario:
-    """A loaded scenario with its configs resolved and validated."""
+    """A loaded scenario with its configs resolved and validated (``data``: the file as read)."""
 
     spec: ScenarioSpec
     path: Path
     robot_config: RobotConfig
     controller_config: ControllerConfig
+    data: dict[str, Any] | None = None
 
     @property
     def name(self) -> str:
@@ -134,7 +139,7 @@ def parse_scenario(data: dict[str, Any], path: Path) -> Scenario:
     ctrl_data = deep_merge(_read_yaml(ctrl_path), spec.controller_overrides)
     where = f"{ctrl_path} with the overrides of {source}" if spec.controller_overrides else str(ctrl_path)
     controller_config = parse_controller(ctrl_data, where)
-    return Scenario(spec, path, robot_config, controller_config)
+    return Scenario(spec, path, robot_config, controller_config, data)
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -9,9 +9,9 @@ no_tilt:                      # reference [1]; [WG] late-2013 weights
     cop_centring: 10.0
     upper_body_centring: 100.0
     jerk: 1.0e-5
-tilt:                         # objective (22)-(24): w1, w2, w3
-  weights:
-    tilt_angle: 10.0
+tilt:                         # objective (22)-(24): w1, w2, w3 (not published in the paper)
+  weights:                    # w1 = 100 (mpc-walkgen's 10 held the robot tilted for > 1.5 s, driving 5 m
+    tilt_angle: 100.0         # at the speed limit in the Fig. 8 medium rows; 100 lands in 0.4-0.7 s)
     tilt_rate: 10.0
     jerk: 1.0e-3
 landing:                      # section V-A: tracking weights at zero

@@ -1,0 +1,118 @@
+"""Campaigns: run expansion, force calibration, resume without redoing, a process pool."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import yaml
+
+from toolbox.campaign import CampaignSpec, expand_runs, set_path
+from toolbox.exceptions import ConfigError
+from toolbox.runner import run_scenario
+from toolbox.scenario import load_scenario, parse_scenario
+
+from .conftest import ROOT
+
+BASE = {
+    "name": "camp",
+    "robot": str(ROOT / "configs/robots/pepper.yaml"),
+    "controller": str(ROOT / "configs/controllers/paper.yaml"),
+    "backend": "reduced",
+    "duration": 0.8,
+    "pushes": [
+        {"force": [60.0, 0.0, 0.0], "height": 0.9, "start": 0.2, "duration": 0.2, "profile": "half_sine"}
+    ],
+}
+
+
+def _write(tmp_path, campaign):
+    path = tmp_path / "camp.yaml"
+    path.write_text(yaml.safe_dump({**BASE, "campaign": campaign}))
+    return path
+
+
+def test_set_path_indexes_lists_and_creates_mappings():
+    d = {"pushes": [{"force": [1, 2, 3]}]}
+    set_path(d, "pushes.0.force", [4, 5, 6])
+    set_path(d, "reference.yaw_rate", 0.5)
+    assert d == {"pushes": [{"force": [4, 5, 6]}], "reference": {"yaw_rate": 0.5}}
+    with pytest.raises(ConfigError, match="no list element '3'"):
+        set_path(d, "pushes.3.force", 1)
+
+
+def test_grid_is_the_cartesian_product():
+    spec = CampaignSpec(
+        grid={"pushes.0.force": [[40, 0, 0], [50, 0, 0], [60, 0, 0]], "pushes.0.duration": [0.2, 0.4]}
+    )
+    runs = expand_runs(BASE, spec)
+    assert len(runs) == 6 and len({r.name for r, _ in runs}) == 6
+    combos = {(tuple(d["pushes"][0]["force"]), d["pushes"][0]["duration"]) for _, d in runs}
+    assert combos == {((f, 0, 0), t) for f in (40, 50, 60) for t in (0.2, 0.4)}
+
+
+def test_calibrated_force_reproduces_the_target_tilt_rate(tmp_path, paper_mpcs):
+    from toolbox.campaign import run_campaign
+
+    path = _write(tmp_path, {"runs": [{"name": "cal", "calibrate": {"target": 0.45, "tolerance": 0.005}}]})
+    sc = load_scenario(path)
+    [s] = run_campaign(
+        sc.data, path, sc.spec.campaign, tmp_path / "out", "reduced", progress=False, workers=1
+    )
+    assert s["calibration"]["converged"]
+    # an independent run at the found force (not the campaign's own numbers) gives the target
+    data = {**BASE, "duration": 0.5}
+    data["pushes"] = [dict(BASE["pushes"][0], force=s["push_force"][0])]
+    check = run_scenario(parse_scenario(data, path), mpcs=paper_mpcs).summary
+    assert check["psi_dot_d"] == pytest.approx(0.45, abs=0.005)
+
+
+def test_finished_runs_are_not_redone_and_changed_runs_are(tmp_path):
+    from toolbox.campaign import run_campaign
+
+    campaign = {"runs": [{"name": "a"}, {"name": "b", "overrides": {"duration": 0.6}}]}
+    path = _write(tmp_path, campaign)
+    sc = load_scenario(path)
+    out = tmp_path / "out"
+    run_campaign(sc.data, path, sc.spec.campaign, out, "reduced", progress=False, workers=1)
+    stamp = {n: (out / "runs" / n / "summary.json").stat().st_mtime_ns for n in ("a", "b")}
+    (out / "runs" / "a" / "summary.json").write_text(
+        json.dumps({**json.loads((out / "runs" / "a" / "summary.json").read_text()), "marker": 1})
+    )
+    campaign["runs"][1]["overrides"]["duration"] = 0.7  # run b changed: redone; run a kept
+    path = _write(tmp_path, campaign)
+    sc = load_scenario(path)
+    summaries = run_campaign(sc.data, path, sc.spec.campaign, out, "reduced", progress=False, workers=1)
+    by = {s["run"]: s for s in summaries}
+    assert by["a"].get("marker") == 1  # loaded, not recomputed
+    assert (out / "runs" / "b" / "summary.json").stat().st_mtime_ns != stamp["b"]
+    assert by["b"]["duration_s"] == pytest.approx(0.7)
+    assert (out / "report.md").is_file() and (out / "results.json").is_file()
+
+
+def test_process_pool_gives_the_same_results_as_one_process(tmp_path):
+    from toolbox.campaign import run_campaign
+
+    campaign = {"grid": {"pushes.0.force": [[55, 0, 0], [75, 0, 0]]}}
+    path = _write(tmp_path, campaign)
+    sc = load_scenario(path)
+    one = run_campaign(
+        sc.data, path, sc.spec.campaign, tmp_path / "one", "reduced", progress=False, workers=1
+    )
+    two = run_campaign(
+        sc.data, path, sc.spec.campaign, tmp_path / "two", "reduced", progress=False, workers=2
+    )
+    for a, b in zip(one, two, strict=True):
+        assert a["run"] == b["run"] and a["psi_max"] == b["psi_max"] and a["states"] == b["states"]
+
+
+def test_bad_campaigns_are_one_line_errors(tmp_path):
+    with pytest.raises(ConfigError, match="campaign needs 'runs' or 'grid'"):
+        load_scenario(_write(tmp_path, {}))
+    with pytest.raises(ConfigError, match="force_min"):
+        load_scenario(
+            _write(
+                tmp_path,
+                {"runs": [{"name": "x", "calibrate": {"target": 0.3, "force_min": 9, "force_max": 5}}]},
+            )
+        )

@@ -1,0 +1,134 @@
+"""Campaign reports: a Markdown table and a figure (generic, or side by side with the paper's Fig. 8)."""
+
+from __future__ import annotations
+
+import io
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+METRICS = (
+    ("l_r", "l_r [m]"),
+    ("b_dot_max", "ḃ_m [m/s]"),
+    ("psi_max", "ψ_m [rad]"),
+    ("psi_dot_impact", "ψ̇_i [rad/s]"),
+)
+
+
+def _fmt(v: Any, digits: int = 2) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float | int):
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def _impact(s: dict[str, Any]) -> float | None:
+    v = s.get("psi_dot_impact")
+    return None if v is None else abs(v)
+
+
+def _force(s: dict[str, Any]) -> float | None:
+    f = s.get("push_force") or []
+    return float(np.linalg.norm(f[0])) if f else None
+
+
+def table_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> tuple[str, bytes]:
+    """A generic table of outcomes and a scatter of ψ_max against the end-of-push tilt rate."""
+    lines = [
+        f"# Campaign {scenario.get('name', '')}",
+        "",
+        scenario.get("description", ""),
+        "",
+        "| run | force [N] | t_d [s] | ψ̇_d [rad/s] | recovered | l_r [m] | ḃ_m [m/s] | ψ_m [rad] | "
+        "ψ̇_i [rad/s] | states |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for s in summaries:
+        states = " → ".join(x["state"] for x in s["states"])
+        lines.append(
+            f"| {s['run']} | {_fmt(_force(s), 1)} | {_fmt(s['t_d'])} | {_fmt(s['psi_dot_d'])} | "
+            f"{_fmt(s['recovered'])} | {_fmt(s['l_r'])} | {_fmt(s['b_dot_max'])} | {_fmt(s['psi_max'])} | "
+            f"{_fmt(_impact(s))} | {states} |"
+        )
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    for s in summaries:
+        ax.scatter(s["psi_dot_d"], min(s["psi_max"], 0.5), c="C2" if s["recovered"] else "C3")
+    ax.set_xlabel("tilt rate at the end of the push [rad/s]")
+    ax.set_ylabel("max tilt angle [rad] (clipped at 0.5)")
+    ax.set_title("green: recovered, red: not recovered")
+    return "\n".join(lines) + "\n", _png(fig)
+
+
+def fig8_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> tuple[str, bytes]:
+    """The paper's Fig. 8 table with this toolbox's numbers beside the paper's, and a comparison plot."""
+    lines = [
+        "# Fig. 8 of the paper, reproduced",
+        "",
+        scenario.get("description", ""),
+        "",
+        "Each row: the push force is found by bisection so that the tilt rate at the end of the push "
+        "(ψ̇_d) matches the paper's, with the paper's push duration t_d; then the run is made and its "
+        "outcome compared. Numbers are *ours / paper's*.",
+        "",
+        "| row | t_d [s] | ψ̇_d [rad/s] | force [N] | recovered | l_r [m] | ḃ_m [m/s] | ψ_m [rad] | ψ̇_i [rad/s] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    notes = []
+    for s in summaries:
+        paper = s.get("paper") or {}
+        cal = s.get("calibration") or {}
+        pair = [
+            f"{_fmt(s[k] if k != 'psi_dot_impact' else _impact(s))} / {_fmt(paper.get(k))}"
+            for k, _ in METRICS
+        ]
+        lines.append(
+            f"| {s['run']} | {_fmt(s['t_d'])} | {_fmt(s['psi_dot_d'])} / {_fmt(paper.get('psi_dot_d'))} | "
+            f"{_fmt(_force(s), 1)} | {_fmt(s['recovered'])} | " + " | ".join(pair) + " |"
+        )
+        if cal and not cal.get("converged", True):
+            notes.append(
+                f"- {s['run']}: the force search did not reach the paper's ψ̇_d "
+                f"(closest {cal['achieved']:.3f} rad/s at {cal['force']:.1f} N)."
+            )
+        lim = s.get("psi_dot_impact_limit")
+        imp = _impact(s)
+        if s["recovered"] and imp is not None and lim is not None and imp > lim + 0.05:
+            notes.append(
+                f"- {s['run']}: impact rate {imp:.2f} rad/s exceeds ψ̇_lim + 0.05 = {lim + 0.05:.2f}."
+            )
+        if not s["recovered"]:
+            notes.append(f"- {s['run']}: **not recovered** here, recovered on the paper's robot.")
+    lines += [
+        "",
+        "## Differences from the paper",
+        "",
+        "This is a different robot model (public URDF masses, primitive shapes, modelled wheels and "
+        "actuators, a supervisor whose unpublished thresholds are assumed), so the numbers are not "
+        "expected to match; the table states them as they are.",
+    ]
+    lines += [""] + (notes or ["- Every row recovered, as in the paper."])
+    fig, axes = plt.subplots(1, 4, figsize=(14, 3.6), constrained_layout=True)
+    rows = np.arange(len(summaries))
+    for ax, (key, label) in zip(axes, METRICS, strict=True):
+        ours = [(_impact(s) if key == "psi_dot_impact" else s[key]) for s in summaries]
+        paper = [(s.get("paper") or {}).get(key) for s in summaries]
+        ax.bar(rows - 0.2, [np.nan if v is None else v for v in ours], 0.4, label="toolbox")
+        ax.bar(rows + 0.2, [np.nan if v is None else v for v in paper], 0.4, label="paper")
+        ax.set_xticks(rows, [s["run"] for s in summaries], rotation=60, fontsize=7)
+        ax.set_title(label)
+    axes[0].legend(fontsize=8)
+    return "\n".join(lines) + "\n", _png(fig)
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
