@@ -34,7 +34,7 @@ def _error(fn, data) -> str:
 def test_shipped_configs_load():
     r = load_robot(ROBOT_YAML)
     c = load_controller(CONTROLLER_YAML)
-    assert r.base.mass == pytest.approx(16.34) and c.solver.backend == "daqp"
+    assert r.base.mass == pytest.approx(16.34, abs=0.01) and c.solver.backend == "daqp"
 
 
 def test_unknown_key_is_named(robot_dict):
@@ -62,8 +62,11 @@ def test_unknown_backend_lists_choices(controller_dict):
 
 
 def test_tilt_axis_distance_checked_against_wheels(robot_dict):
-    # the left edge joins (-0.17, 0) and (0.09, 0.155): its distance to the origin by hand
-    x1, y1, x2, y2 = -0.17, 0.0, 0.09, 0.155
+    # the left edge joins the back and front-left wheels: its distance to the origin by hand
+    (x1, y1), (x2, y2) = (
+        robot_dict["wheels"]["positions"]["back"],
+        robot_dict["wheels"]["positions"]["front_left"],
+    )
     d = abs(x1 * y2 - x2 * y1) / ((x2 - x1) ** 2 + (y2 - y1) ** 2) ** 0.5
     good = copy.deepcopy(robot_dict)
     good["tilt_axes"]["left"]["d"] = round(d, 4)

@@ -260,8 +260,10 @@ def test_exact_gravity_acceleration_matches_pendulum_and_relation_7(robot: Robot
         acc = est.tilt_acceleration(0.0)
         assert acc == pytest.approx(psi_dd_7, rel=0.05)
         assert abs(acc) < abs(psi_dd_7)
-    # tilt_qp_notes item 7, front axis: −3.31 (two masses) and −3.41 rad/s² (relation (7))
-    assert -3.4 < make_impact_estimator("exact_rotation", robot, "front").tilt_acceleration(0.0) < -3.25
+    # tilt_qp_notes item 7, front axis, with that implementation's parameters (m_b 16.34, l 0.126,
+    # m_c 12.34, h 0.762, d 0.090): −3.31 (two masses) and −3.41 rad/s² (relation (7))
+    notes = ExactRotationImpactEstimator(TwoMassParameters(16.34, 0.126, 12.34, 0.762), 0.090)
+    assert notes.tilt_acceleration(0.0) == pytest.approx(-3.31, abs=0.01)
 
 
 def test_exact_on_the_ground() -> None:

@@ -105,8 +105,9 @@ def test_tilt_relation_coefficients_reproduce_the_residual(robot):
         )
 
 
-def test_gravity_only_tilt_acceleration_of_7_matches_the_reference_value(robot):
-    """tilt_qp_notes item 7: at ψ = 0, CoMs still, (7) gives ψ̈ ≈ −3.41 rad/s² (Pepper, front axis)."""
-    co = models.tilt_relation_coefficients(robot.params, robot.axis("front").d)
+def test_gravity_only_tilt_acceleration_of_7_matches_the_reference_value():
+    """tilt_qp_notes item 7: at ψ = 0, CoMs still, (7) gives ψ̈ ≈ −3.41 rad/s² with the parameters of
+    that independent implementation (m_b 16.34, l 0.126, m_c 12.34, h 0.762, d 0.090)."""
+    co = models.tilt_relation_coefficients(models.TwoMassParameters(16.34, 0.126, 12.34, 0.762), 0.090)
     psidd = -co.kappa / co.beta  # a·0 − β ψ̈ = κ
     assert psidd == pytest.approx(-3.41, abs=0.01)

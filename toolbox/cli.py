@@ -99,19 +99,38 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_writable(out)
     if scenario.spec.campaign is not None:
         return _run_campaign(scenario, out, args)
-    result = run_scenario(scenario, backend=args.backend, progress=not args.no_progress)
+    backend = args.backend or scenario.spec.backend
+    plant_options = {}
+    if args.gui:
+        if backend != "pybullet":
+            raise ToolboxError("--gui needs the pybullet backend (--backend pybullet)")
+        plant_options["gui"] = True
+    if args.video and Path(args.video).suffix.lower() not in (".gif", ".mp4"):
+        raise ToolboxError(f"--video {args.video}: the file must end in .gif or .mp4")
+    result = run_scenario(
+        scenario, backend=backend, progress=not args.no_progress, plant_options=plant_options
+    )
     paths = write_results(result, scenario, out)
+    if args.video:
+        from .animation import render_video
+        from .robot import Robot
+
+        paths["video"] = render_video(
+            result.log, result.summary, Robot(scenario.robot_config), args.video
+        )
     s = result.summary
     outcome = "recovered" if s["recovered"] else ("FELL" if s["fell"] else "not recovered")
     states = " -> ".join(f"{x['state']}@{x['t']:.2f}s" for x in s["states"])
     impact = "none" if s["psi_dot_impact"] is None else f"{s['psi_dot_impact']:.3f} rad/s"
-    print(f"{scenario.name} [{s['backend']}]: {outcome}; states {states}; tilt axes {s['tilt_axes'] or '-'}")
+    print(
+        f"{scenario.name} [{s['backend']}]: {outcome}; states {states}; tilt axes {s['tilt_axes'] or '-'}"
+    )
     print(
         f"  psi_max {s['psi_max']:.3f} rad, psi_dot_d {s['psi_dot_d']:.3f} rad/s, impact {impact}, "
         f"l_r {s['l_r']:.2f} m, b_dot_max {s['b_dot_max']:.2f} m/s, "
         f"{s['realtime_factor']:.1f}x real time"
     )
-    print(f"  wrote {paths['summary']}, {paths['log']}, {paths['plots']}")
+    print("  wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
 
 
@@ -120,15 +139,23 @@ def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
 
     backend = args.backend or scenario.spec.backend
     summaries = run_campaign(
-        scenario.data, scenario.path, scenario.spec.campaign, out, backend, progress=not args.no_progress,
+        scenario.data,
+        scenario.path,
+        scenario.spec.campaign,
+        out,
+        backend,
+        progress=not args.no_progress,
         workers=args.workers,
     )
     recovered = sum(1 for s in summaries if s["recovered"])
     print(f"{scenario.name} [{backend}]: {len(summaries)} runs, {recovered} recovered")
     for s in summaries:
         impact = "-" if s["psi_dot_impact"] is None else f"{s['psi_dot_impact']:.2f}"
-        print(f"  {s['run']:<24} {'recovered' if s['recovered'] else 'FELL' if s['fell'] else 'not recovered':<13}"
-              f" psi_dot_d {s['psi_dot_d']:.2f} psi_max {s['psi_max']:.3f} impact {impact} l_r {s['l_r']:.2f}")
+        outcome = "recovered" if s["recovered"] else "FELL" if s["fell"] else "not recovered"
+        print(
+            f"  {s['run']:<24} {outcome:<13} psi_dot_d {s['psi_dot_d']:.2f} psi_max {s['psi_max']:.3f} "
+            f"impact {impact} l_r {s['l_r']:.2f}"
+        )
     print(f"  wrote {out / 'report.md'}, {out / 'report.png'}, {out / 'results.json'}, {out / 'runs'}/")
     return 0
 
@@ -178,7 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="solve one MPC problem and print the plan")
     p.add_argument("--robot", required=True, help="robot config (YAML), e.g. configs/robots/pepper.yaml")
     p.add_argument(
-        "--controller", required=True, help="controller config (YAML), e.g. configs/controllers/paper.yaml"
+        "--controller",
+        required=True,
+        help="controller config (YAML), e.g. configs/controllers/paper.yaml",
     )
     p.add_argument("--mode", required=True, choices=["no_tilt", "tilt", "landing"], help="which MPC")
     p.add_argument(
@@ -199,6 +228,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default: reports/<scenario name>/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--workers", type=int, help="processes for a campaign (default: the machine's cores)")
+    p.add_argument("--gui", action="store_true", help="open the PyBullet window (pybullet backend)")
+    p.add_argument(
+        "--video", metavar="FILE", help="also render an animation of the run (.gif, or .mp4 with ffmpeg)"
+    )
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("validate", help="validate a scenario or config file")

@@ -20,7 +20,8 @@ Summary fields (SI units):
   null if the robot never came back down;
 * ``fallbacks``: count of MPC solves by fallback kind; ``solve_time_s``: median, p90, max of the
   controller step (supervisor + MPC + commands);
-* ``realtime_factor``: simulated time over wall time of the loop.
+* ``realtime_factor``: simulated time over wall time of the loop; ``time_split_s``: wall time spent in
+  the plant's physics (``step``), its estimation (``observe``), the controller and the logging.
 """
 
 from __future__ import annotations
@@ -104,17 +105,28 @@ def run_scenario(
         from tqdm import tqdm
 
         bar = tqdm(total=n, desc=spec.name, unit="step", leave=False)
-    wall0 = time.perf_counter()
+    clock = time.perf_counter
+    split = {"physics": 0.0, "estimation": 0.0, "controller": 0.0, "logging": 0.0}
+    wall0 = clock()
     out = None
     for k in range(n):
         t = k * dt
+        t0 = clock()
         seen = plant.observe()
+        t1 = clock()
         out = controller.step(t, seen)
+        t2 = clock()
         log.record(k, t, plant.truth(), seen, out)
+        t3 = clock()
         plant.step(out.command, dt, pushes)
+        t4 = clock()
+        split["estimation"] += t1 - t0
+        split["controller"] += t2 - t1
+        split["logging"] += t3 - t2
+        split["physics"] += t4 - t3
         if bar is not None:
             bar.update(1)
-    wall = time.perf_counter() - wall0
+    wall = clock() - wall0
     final = plant.truth()
     log.record(n, n * dt, final, plant.observe(), out)
     if bar is not None:
@@ -122,6 +134,7 @@ def run_scenario(
     arrays = log.arrays()
     impacts = [e for e in getattr(plant, "events", []) if getattr(e, "kind", "") == "touchdown"]
     summary = summarize(scenario, backend, arrays, controller, impacts, wall)
+    summary["time_split_s"] = split
     return RunResult(summary, arrays)
 
 

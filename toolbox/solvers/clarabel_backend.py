@@ -114,9 +114,16 @@ class ClarabelBackend:
         A_dense = np.zeros((qp.n_g, qp.n_x))
         sp = qp.A_sparsity
         A_dense[np.array(sp.row()), np.array(sp.get_col())] = A_nz
-        if status in ("Solved", "AlmostSolved"):
-            if self.polish:
-                x = self._polish(x, np.array(sol.z), np.array(sol.s), q, A_dense, lba, uba, lbx, ubx)
+        verified = False
+        if self.polish and status != "PrimalInfeasible" and np.all(np.isfinite(x)):
+            x_pol, verified = self._polish(
+                x, np.array(sol.z), np.array(sol.s), q, A_dense, lba, uba, lbx, ubx
+            )
+            if verified:
+                x = x_pol
+        if status in ("Solved", "AlmostSolved") or verified:
+            # a polished point that passes the KKT checks is the optimum whatever clarabel's own status
+            # (it may stop at InsufficientProgress or its iteration limit just short of its tolerance)
             result = "optimal"
         elif "Infeasible" in status:
             result = "infeasible"
@@ -128,7 +135,7 @@ class ClarabelBackend:
         traj = qp.outputs(x[: qp.n_decision], p).full().ravel()
         return QpResult(x, traj, result, viol, int(sol.iterations))
 
-    def _polish(self, x, z, s, q, A, lba, uba, lbx, ubx) -> np.ndarray:
+    def _polish(self, x, z, s, q, A, lba, uba, lbx, ubx) -> tuple[np.ndarray, bool]:
         """Exact solution on the active set identified by clarabel (kept only if it checks out).
 
         The initial active set is the rows whose dual exceeds their slack (``z_i > s_i``: at an
@@ -136,7 +143,8 @@ class ClarabelBackend:
         A few primal-dual active-set corrections follow (drop rows with a multiplier of the wrong
         sign, add the most violated row), since an interior point stopped at its tolerance may still
         hesitate on weakly active rows. The result is kept only if it is feasible with multipliers of
-        the right sign; otherwise clarabel's own answer is returned.
+        the right sign (returned with True: a verified KKT point, hence the exact optimum of this
+        strictly convex QP); otherwise clarabel's own answer is returned with False.
         """
         eq_rows, ub_rows, lb_rows, ubx_idx, lbx_idx = self._blocks
         n = self.qp.n_x
@@ -158,7 +166,7 @@ class ClarabelBackend:
             try:
                 sol = np.linalg.solve(K, np.concatenate([-q, d_eq, e[active]]))
             except np.linalg.LinAlgError:
-                return x
+                return x, False
             xp, lam = sol[:n], sol[n + len(eq_rows) :]
             lam_tol = 1e-9 * max(1.0, float(np.abs(sol[n:]).max(initial=0.0)))
             if lam.size and lam.min() < -lam_tol:
@@ -171,6 +179,6 @@ class ClarabelBackend:
                 active[int(np.argmax(g))] = True
                 continue
             if max_violation(xp, A, lba, uba, lbx, ubx) <= feas_tol:
-                return xp
-            return x
-        return x
+                return xp, True
+            return x, False
+        return x, False
