@@ -77,7 +77,8 @@ def fig8_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> tu
         "(ψ̇_d) matches the paper's, with the paper's push duration t_d; then the run is made and its "
         "outcome compared. Numbers are *ours / paper's*.",
         "",
-        "| row | t_d [s] | ψ̇_d [rad/s] | force [N] | recovered | l_r [m] | ḃ_m [m/s] | ψ_m [rad] | ψ̇_i [rad/s] |",
+        "| row | t_d [s] | ψ̇_d [rad/s] | force [N] | recovered | l_r [m] | ḃ_m [m/s] | ψ_m [rad] | "
+        "ψ̇_i [rad/s] |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     notes = []
