@@ -8,4 +8,4 @@ duration: 3.0
 initial: {base_velocity: [0.3, 0.0], yaw: 0.0}
 reference: {base_velocity: [0.3, 0.0], yaw_rate: 0.0}
 pushes:
-  - {force: [80.0, 0.0, 0.0], height: 0.9, start: 0.5, duration: 0.2, profile: half_sine}
+  - {force: [100.0, 0.0, 0.0], height: 0.9, start: 0.5, duration: 0.2, profile: half_sine}

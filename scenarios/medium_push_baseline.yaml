@@ -8,4 +8,4 @@ controller_overrides:
   supervisor: {enabled: false}
 duration: 3.0
 pushes:
-  - {force: [80.0, 0.0, 0.0], height: 0.9, start: 0.2, duration: 0.2, profile: half_sine}
+  - {force: [100.0, 0.0, 0.0], height: 0.9, start: 0.2, duration: 0.2, profile: half_sine}

@@ -37,7 +37,7 @@ def test_medium_push_goes_through_tilt_and_landing_and_lands_within_the_limit(pa
     r = _run("medium_push", paper_mpcs)
     s = r.summary
     assert _states(s) == ["no_tilt", "tilt", "landing", "no_tilt"]
-    assert s["recovered"] and s["tilt_axes"] == ["front"]
+    assert s["recovered"] and s["tilt_axis"] == "front"
     lim = s["psi_dot_impact_limit"]
     assert s["psi_dot_impact"] is not None and -(lim + 0.05) <= s["psi_dot_impact"] < 0.0
     assert s["fallbacks"]["previous_plan"] == 0 and s["fallbacks"]["zero_jerk"] == 0
@@ -62,12 +62,12 @@ def test_baseline_controller_falls_where_the_supervisor_recovers(paper_mpcs):
 @pytest.mark.parametrize("name,axis", [("side_push", "left"), ("front_push", "right")])
 def test_side_and_front_pushes_recover_about_the_expected_edge(paper_mpcs, name, axis):
     s = _run(name, paper_mpcs).summary
-    assert s["recovered"] and s["tilt_axes"] == [axis]
+    assert s["recovered"] and s["tilt_axis"] == axis and s["tilt_axes"] == [axis]
 
 
 def test_push_while_driving_is_recovered_and_the_drive_resumes(paper_mpcs):
     r = _run("driving_push", paper_mpcs)
     s = r.summary
-    assert s["recovered"] and s["tilt_axes"] == ["front"]
+    assert s["recovered"] and s["tilt_axis"] == "front"
     v_end = r.log["b"][-1, :, 1]
     assert np.allclose(v_end, [0.3, 0.0], atol=0.02)  # back on its velocity reference

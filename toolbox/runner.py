@@ -10,7 +10,9 @@ Summary fields (SI units):
 * ``recovered``: not fallen, and the run ends on three wheels in the supervisor state 'no_tilt';
 * ``fell``: the plant fell or the supervisor reached 'fallen';
 * ``states``: supervisor states visited, in order, with entry times;
-* ``tilt_axes``: the tilt axes the robot actually pivoted about (plant truth), in order;
+* ``tilt_axis``: the edge the robot tilted most about (at ``psi_max``; null if it never tilted beyond
+  the supervisor's detection angle); ``tilt_axes``: the edges of the tilt episodes beyond that angle,
+  in order (plant truth);
 * ``psi_dot_d``: true tilt rate at the end of the disturbance (last push end), rad/s;
 * ``t_d``: duration of the disturbance (first push start to last push end), s;
 * ``l_r``: travelled length of the base from the push start to the end of the run, m;
@@ -226,10 +228,25 @@ def summarize(
     states = [{"state": "no_tilt", "t": 0.0}] + [
         {"state": tr.to_state, "t": round(float(tr.t), 6), "reason": tr.reason} for tr in transitions
     ]
-    axes = []
-    for code in a["tilt_axis"]:
-        if code >= 0 and (not axes or axes[-1] != AXIS_NAMES[code]):
-            axes.append(AXIS_NAMES[code])
+    # tilt episodes: contiguous samples about one axis; only those above the detection angle count
+    # (a rigid-body robot rocks by tenths of a milliradian about other edges after a touchdown)
+    detect = controller.config.supervisor.tilt_detection_angle
+    axes: list[str] = []
+    codes, psis = a["tilt_axis"], a["psi"]
+    k = 0
+    while k < len(codes):
+        j = k
+        while j + 1 < len(codes) and codes[j + 1] == codes[k]:
+            j += 1
+        if (
+            codes[k] >= 0
+            and psis[k : j + 1].max() > detect
+            and (not axes or axes[-1] != AXIS_NAMES[codes[k]])
+        ):
+            axes.append(AXIS_NAMES[codes[k]])
+        k = j + 1
+    k_max = int(np.argmax(psis))
+    main_axis = AXIS_NAMES[codes[k_max]] if codes[k_max] >= 0 and psis[k_max] > detect else None
     k_end = int(np.searchsorted(t, push_end, side="left"))
     k_end = min(k_end, len(t) - 1)
     pos = a["b"][:, :, 0]
@@ -251,6 +268,7 @@ def summarize(
         "fell": fell,
         "final_state": final_state,
         "states": states,
+        "tilt_axis": main_axis,
         "tilt_axes": axes,
         "psi_dot_d": float(a["psi_dot"][k_end]),
         "t_d": float(push_end - push_start),
