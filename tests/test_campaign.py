@@ -116,3 +116,50 @@ def test_bad_campaigns_are_one_line_errors(tmp_path):
                 {"runs": [{"name": "x", "calibrate": {"target": 0.3, "force_min": 9, "force_max": 5}}]},
             )
         )
+
+
+def test_campaign_on_a_local_dask_cluster_matches_the_process_pool(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from toolbox.campaign import run_campaign
+
+    campaign = {"grid": {"pushes.0.force": [[55, 0, 0], [75, 0, 0]]}}
+    path = _write(tmp_path, campaign)
+    sc = load_scenario(path)
+    local = run_campaign(
+        sc.data, path, sc.spec.campaign, tmp_path / "pool", "reduced", progress=False, workers=1
+    )
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        on_dask = run_campaign(
+            sc.data,
+            path,
+            sc.spec.campaign,
+            tmp_path / "dask",
+            "reduced",
+            progress=False,
+            dask=cluster.scheduler_address,
+        )
+    assert [s["run"] for s in on_dask] == [s["run"] for s in local]
+    for a, b in zip(local, on_dask, strict=True):
+        assert a["psi_max"] == b["psi_max"] and a["states"] == b["states"]
+    assert (tmp_path / "dask" / "report.md").is_file()
+
+
+def test_unreachable_dask_scheduler_is_a_one_line_error(tmp_path):
+    pytest.importorskip("distributed")
+    from toolbox.campaign import run_campaign
+    from toolbox.exceptions import ToolboxError
+
+    path = _write(tmp_path, {"runs": [{"name": "a"}]})
+    sc = load_scenario(path)
+    with pytest.raises(ToolboxError, match="cannot reach the scheduler"):
+        run_campaign(
+            sc.data,
+            path,
+            sc.spec.campaign,
+            tmp_path / "o",
+            "reduced",
+            progress=False,
+            dask="tcp://127.0.0.1:1",
+        )

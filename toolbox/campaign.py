@@ -79,6 +79,12 @@ class CampaignSpec(_Strict):
     runs: list[RunSpec] = Field(default_factory=list)
     grid: dict[str, list[Any]] = Field(default_factory=dict, description="Dotted path → values.")
     workers: int | None = Field(default=None, ge=1, le=256, description="Processes (default: cores).")
+    dask: str | None = Field(
+        default=None,
+        description="Address of a Dask distributed scheduler (e.g. 'tcp://host:8786'): the runs go to that "
+        "cluster instead of the local process pool (needs the 'distributed' package: pip install "
+        "'toolbox[dask]'); the workers must see the scenario's config files and the output folder.",
+    )
     report: Literal["table", "fig8"] = Field(default="table")
 
     @model_validator(mode="after")
@@ -269,8 +275,13 @@ def run_campaign(
     backend: str,
     progress: bool = True,
     workers: int | None = None,
+    dask: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every run of the campaign (skipping finished ones), then write the campaign report."""
+    """Run every run of the campaign (skipping finished ones), then write the campaign report.
+
+    Runs go to a local process pool of ``workers`` processes (default: the spec's, else the cores),
+    or, with ``dask`` (or the spec's ``dask``) the address of a Dask scheduler, to that cluster.
+    """
     from .scenario import parse_scenario
 
     runs = expand_runs(scenario_data, spec)
@@ -305,8 +316,14 @@ def run_campaign(
         from tqdm import tqdm
 
         bar = tqdm(total=len(runs), initial=len(done), desc=scenario_data.get("name", "campaign"), unit="run")
+    address = dask or spec.dask
     try:
-        if n_workers == 1:
+        if address is not None and payloads:
+            for s in _run_on_dask(address, payloads):
+                done[s["run"]] = s
+                if bar is not None:
+                    bar.update(1)
+        elif n_workers == 1:
             for p in payloads:
                 s = execute_run(p)
                 done[s["run"]] = s
@@ -328,6 +345,24 @@ def run_campaign(
     summaries = [done[run.name] for run, _ in runs if run.name in done]
     write_campaign_report(summaries, spec, scenario_data, out_dir)
     return summaries
+
+
+def _run_on_dask(address: str, payloads: list[dict[str, Any]]):
+    """Submit the runs to the Dask scheduler at ``address``; yield their summaries as they finish."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise ToolboxError("--dask needs the 'distributed' package: pip install 'toolbox[dask]'") from None
+    try:
+        client = Client(address, timeout="10s")
+    except OSError as exc:
+        raise ToolboxError(f"--dask {address}: cannot reach the scheduler ({exc})") from None
+    try:
+        futures = [client.submit(execute_run, p, pure=False) for p in payloads]
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        client.close()
 
 
 def write_campaign_report(

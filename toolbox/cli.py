@@ -146,6 +146,7 @@ def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
         backend,
         progress=not args.no_progress,
         workers=args.workers,
+        dask=args.dask,
     )
     recovered = sum(1 for s in summaries if s["recovered"])
     print(f"{scenario.name} [{backend}]: {len(summaries)} runs, {recovered} recovered")
@@ -198,6 +199,42 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    """``toolbox export``: the controller of a robot and controller config as a C library."""
+    from .export import prepare_export, write_export
+
+    def say(msg: str) -> None:
+        print(f"toolbox export: {msg}", file=sys.stderr, flush=True)
+
+    prep = prepare_export(args.robot, args.controller, args.out, args.prefix, args.force)  # checks first
+    result = write_export(prep, example=not args.no_example, progress=say)
+    print(
+        f"wrote {len(result.files)} files to {result.out} (C prefix '{result.prefix}'); "
+        f"build: make -C {result.out} -j"
+    )
+    if not args.verify:
+        return 0
+    from .export.verify import verify_export
+
+    report = verify_export(
+        result.out, prep, jobs=args.jobs, tolerance=args.tolerance, valgrind=args.valgrind, progress=say
+    )
+    c = report.comparison
+    print(
+        f"verify: {c.n_states} recorded states, supervisor decisions "
+        f"{'identical' if c.decisions_identical else 'DIFFER'}, max |command difference| "
+        f"{c.max_command_difference:.3g} (tolerance {report.tolerance:g}); states {c.states_visited}; "
+        f"fallbacks {c.fallbacks}"
+    )
+    print(f"verify: example program: {report.example}")
+    if report.valgrind is not None:
+        print(f"verify: valgrind memcheck: {report.valgrind}")
+    for line in c.first_mismatches:
+        print(f"verify: mismatch: {line}", file=sys.stderr)
+    print(f"verify: {'OK' if report.ok else 'FAILED'}; report in {result.out / 'verify' / 'report.json'}")
+    return 0 if report.ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="toolbox", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -228,6 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default: reports/<scenario name>/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--workers", type=int, help="processes for a campaign (default: the machine's cores)")
+    p.add_argument("--dask", metavar="ADDRESS", help="run a campaign on this Dask scheduler (tcp://host:port)")
     p.add_argument("--gui", action="store_true", help="open the PyBullet window (pybullet backend)")
     p.add_argument(
         "--video", metavar="FILE", help="also render an animation of the run (.gif, or .mp4 with ffmpeg)"
@@ -237,6 +275,31 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="validate a scenario or config file")
     p.add_argument("file", help="scenario, robot config or controller config (YAML)")
     p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("export", help="generate the controller as a self-contained C library")
+    p.add_argument("--robot", required=True, help="robot config (YAML), e.g. configs/robots/pepper.yaml")
+    p.add_argument(
+        "--controller", required=True, help="controller config (YAML), e.g. configs/controllers/paper.yaml"
+    )
+    p.add_argument(
+        "--out", required=True, help="output folder (must be empty, or a previous export with --force)"
+    )
+    p.add_argument("--force", action="store_true", help="replace a previous export in --out")
+    p.add_argument(
+        "--prefix", default="tilt_mpc", help="prefix of the C symbols and files (default: tilt_mpc)"
+    )
+    p.add_argument(
+        "--verify",
+        action="store_true",
+        help="build it and compare its step with the Python controller on recorded closed-loop states",
+    )
+    p.add_argument("--valgrind", action="store_true", help="with --verify: also run the check under valgrind")
+    p.add_argument(
+        "--tolerance", type=float, default=1e-8, help="with --verify: command tolerance (SI units, 1e-8)"
+    )
+    p.add_argument("--jobs", type=int, help="with --verify: parallel compile jobs (default: CPU count)")
+    p.add_argument("--no-example", action="store_true", help="do not record the example data (~3 s)")
+    p.set_defaults(func=cmd_export)
     return parser
 
 
