@@ -115,16 +115,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         from .animation import render_video
         from .robot import Robot
 
-        paths["video"] = render_video(
-            result.log, result.summary, Robot(scenario.robot_config), args.video
-        )
+        paths["video"] = render_video(result.log, result.summary, Robot(scenario.robot_config), args.video)
     s = result.summary
     outcome = "recovered" if s["recovered"] else ("FELL" if s["fell"] else "not recovered")
     states = " -> ".join(f"{x['state']}@{x['t']:.2f}s" for x in s["states"])
     impact = "none" if s["psi_dot_impact"] is None else f"{s['psi_dot_impact']:.3f} rad/s"
-    print(
-        f"{scenario.name} [{s['backend']}]: {outcome}; states {states}; tilt axes {s['tilt_axes'] or '-'}"
-    )
+    print(f"{scenario.name} [{s['backend']}]: {outcome}; states {states}; tilt axes {s['tilt_axes'] or '-'}")
     print(
         f"  psi_max {s['psi_max']:.3f} rad, psi_dot_d {s['psi_dot_d']:.3f} rad/s, impact {impact}, "
         f"l_r {s['l_r']:.2f} m, b_dot_max {s['b_dot_max']:.2f} m/s, "
@@ -235,6 +231,23 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0 if report.ok else 1
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import run_comparison
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if not 0.0 < args.horizon <= 2.0:
+        raise ToolboxError(f"--horizon must be in (0, 2] s, got {args.horizon}")
+    out = Path(args.out) if args.out else Path("reports") / scenario.name / "compare"
+    _check_writable(out)
+    paths = run_comparison(
+        scenario, backend=args.backend, horizon=args.horizon, out=out, progress=not args.no_progress
+    )
+    print(Path(paths["report"]).read_text().split("## What the numbers say")[1].split("![")[0].strip())
+    print("  wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="toolbox", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -265,12 +278,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default: reports/<scenario name>/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--workers", type=int, help="processes for a campaign (default: the machine's cores)")
-    p.add_argument("--dask", metavar="ADDRESS", help="run a campaign on this Dask scheduler (tcp://host:port)")
+    p.add_argument(
+        "--dask", metavar="ADDRESS", help="run a campaign on this Dask scheduler (tcp://host:port)"
+    )
     p.add_argument("--gui", action="store_true", help="open the PyBullet window (pybullet backend)")
     p.add_argument(
         "--video", metavar="FILE", help="also render an animation of the run (.gif, or .mp4 with ffmpeg)"
     )
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("compare", help="open-loop comparison of the tilt models against a simulation")
+    p.add_argument("scenario", help="scenario or campaign file (YAML)")
+    p.add_argument(
+        "--backend",
+        choices=["reduced", "pybullet"],
+        default="pybullet",
+        help="ground truth (default: pybullet)",
+    )
+    p.add_argument("--horizon", type=float, default=0.3, help="prediction horizon, s (default 0.3)")
+    p.add_argument("--out", help="output folder (default: reports/<scenario name>/compare/)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("validate", help="validate a scenario or config file")
     p.add_argument("file", help="scenario, robot config or controller config (YAML)")

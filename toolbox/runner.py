@@ -74,6 +74,7 @@ class RunResult:
 
     summary: dict[str, Any]
     log: dict[str, np.ndarray]
+    fine_log: dict[str, np.ndarray] | None = None
 
 
 def run_scenario(
@@ -82,12 +83,18 @@ def run_scenario(
     progress: bool = False,
     plant_options: dict[str, Any] | None = None,
     mpcs: MpcSet | None = None,
+    fine_substeps: int = 1,
 ) -> RunResult:
     """Run ``scenario`` on ``backend`` (default: the scenario's); see the module docstring.
 
     ``mpcs`` (from :func:`toolbox.controller.build_mpcs` for the scenario's robot and controller
-    config) skips building the MPCs, e.g. for many runs of one configuration.
+    config) skips building the MPCs, e.g. for many runs of one configuration. With ``fine_substeps``
+    > 1 the plant is stepped that many times per control period (the command held) and its true state
+    is also recorded at each sub-step (``RunResult.fine_log``: t, b, c, yaw, psi, psi_dot, tilt_axis,
+    fallen), for analyses that need the motion between control steps.
     """
+    if fine_substeps < 1:
+        raise ToolboxError(f"fine_substeps must be an integer >= 1, got {fine_substeps!r}")
     spec = scenario.spec
     robot = Robot(scenario.robot_config)
     ctrl_cfg = scenario.controller_config
@@ -102,6 +109,9 @@ def run_scenario(
     n = int(round(spec.duration / dt))
     plant.reset(base_velocity=np.array(spec.initial.base_velocity, float), yaw=spec.initial.yaw)
     log = _Log(n + 1)
+    fine = _FineLog(n * fine_substeps + 1) if fine_substeps > 1 else None
+    if fine is not None:
+        fine.record(0, plant.truth())
     bar = None
     if progress:
         from tqdm import tqdm
@@ -120,7 +130,12 @@ def run_scenario(
         t2 = clock()
         log.record(k, t, plant.truth(), seen, out)
         t3 = clock()
-        plant.step(out.command, dt, pushes)
+        if fine is None:
+            plant.step(out.command, dt, pushes)
+        else:
+            for s in range(fine_substeps):
+                plant.step(out.command, dt / fine_substeps, pushes)
+                fine.record(k * fine_substeps + s + 1, plant.truth())
         t4 = clock()
         split["estimation"] += t1 - t0
         split["controller"] += t2 - t1
@@ -137,7 +152,7 @@ def run_scenario(
     impacts = [e for e in getattr(plant, "events", []) if getattr(e, "kind", "") == "touchdown"]
     summary = summarize(scenario, backend, arrays, controller, impacts, wall)
     summary["time_split_s"] = split
-    return RunResult(summary, arrays)
+    return RunResult(summary, arrays, None if fine is None else fine.a)
 
 
 class _Log:
@@ -195,6 +210,29 @@ class _Log:
 
     def arrays(self) -> dict[str, np.ndarray]:
         return self.a
+
+
+class _FineLog:
+    """The true motion at every plant sub-step (see ``fine_substeps``)."""
+
+    def __init__(self, n: int):
+        z = np.zeros
+        self.a = {
+            "t": z(n),
+            "b": z((n, 2, 3)),
+            "c": z((n, 2, 3)),
+            "yaw": z(n),
+            "psi": z(n),
+            "psi_dot": z(n),
+            "tilt_axis": np.full(n, -1, int),
+            "fallen": z(n, bool),
+        }
+
+    def record(self, k: int, truth) -> None:
+        a = self.a
+        a["t"][k], a["b"][k], a["c"][k], a["yaw"][k] = truth.t, truth.b, truth.c, truth.yaw
+        a["psi"][k], a["psi_dot"][k] = truth.psi, truth.psi_dot
+        a["tilt_axis"][k], a["fallen"][k] = AXIS_CODE[truth.tilt_axis], truth.fallen
 
 
 def _touchdowns_from_log(a: dict[str, np.ndarray]) -> list[tuple[float, float]]:

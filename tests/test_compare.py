@@ -1,0 +1,58 @@
+"""Open-loop model comparison: on the reduced plant (whose physics is the exact model) the exact model
+must reproduce the recorded tilt, and the linear model (7) must not, more so at larger tilts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from toolbox.compare import compare_logs, summarize_comparison, write_comparison
+from toolbox.plants.base import Push
+from toolbox.robot import Robot
+from toolbox.runner import run_scenario
+from toolbox.scenario import load_scenario
+
+from .conftest import SCENARIOS
+
+
+@pytest.fixture(scope="module")
+def medium_result(paper_mpcs):
+    sc = load_scenario(SCENARIOS / "medium_push.yaml")
+    run = run_scenario(sc, mpcs=paper_mpcs, fine_substeps=10)
+    pushes = [Push(tuple(p.force), p.height, p.start, p.duration, p.profile) for p in sc.spec.pushes]
+    robot = Robot(sc.robot_config)
+    return robot, run, compare_logs(robot, {"medium": (run.fine_log, pushes)}, horizon=0.3)
+
+
+def test_fine_log_records_the_motion_between_control_steps(medium_result):
+    _, run, _ = medium_result
+    fine, coarse = run.fine_log, run.log
+    assert len(fine["t"]) == 10 * (len(coarse["t"]) - 1) + 1
+    assert np.allclose(fine["t"][::10], coarse["t"])
+    assert np.allclose(fine["psi"][::10], coarse["psi"], atol=1e-12)
+
+
+def test_exact_model_reproduces_the_reduced_plant_and_the_linear_one_does_not(medium_result):
+    _, _, result = medium_result
+    s = summarize_comparison(result)
+    assert s["windows"] >= 10
+    exact, linear = s["models"]["exact"]["psi_end"], s["models"]["linear"]["psi_end"]
+    assert exact["max"] < 1e-4  # same physics, driven by the same recorded inputs
+    assert linear["median"] > 10 * exact["median"]
+    assert linear["max"] > 5e-4  # the linearisation (4) and the neglected pivot inertia show
+
+
+def test_exact_rotation_estimator_beats_the_paper_formula_at_touchdown(medium_result):
+    _, _, result = medium_result
+    s = summarize_comparison(result)["impacts"]
+    assert s["n"] >= 1
+    assert s["exact_rotation"]["median"] < s["paper"]["median"]
+
+
+def test_report_files_are_written(medium_result, tmp_path):
+    _, _, result = medium_result
+    paths = write_comparison(result, tmp_path, "medium", "reduced")
+    md = paths["report"].read_text()
+    assert "| linear |" in md and "| exact |" in md and "What the numbers say" in md
+    html = paths["html"].read_text()
+    assert html.count("data:image/png;base64,") == 2 and "<table>" in html
