@@ -431,7 +431,8 @@ def _conclusions(s: dict[str, Any]) -> list[str]:
         ratio = max(lin["median"], ex["median"]) / max(min(lin["median"], ex["median"]), 1e-12)
         out.append(
             f"- Over {s['windows']} windows the {better} model's median ψ error after "
-            f"{s['horizon_s']:g} s is {ratio:.1f}× smaller ({_fmt(lin['median'])} rad linear, {_fmt(ex['median'])} rad exact)."
+            f"{s['horizon_s']:g} s is {ratio:.1f}× smaller ({_fmt(lin['median'])} rad linear, "
+            f"{_fmt(ex['median'])} rad exact)."
         )
     for model in ("linear", "exact"):
         lo, hi = s["models"][model]["psi_end_psi0_below_0.1"], s["models"][model]["psi_end_psi0_from_0.1"]
