@@ -163,3 +163,26 @@ def test_unreachable_dask_scheduler_is_a_one_line_error(tmp_path):
             progress=False,
             dask="tcp://127.0.0.1:1",
         )
+
+
+def test_variants_run_every_grid_point_once_per_controller(tmp_path):
+    from toolbox.campaign import run_campaign, variant_of
+
+    campaign = {
+        "grid": {"pushes.0.force": [[75, 0, 0]]},
+        "report": "comparison",
+        "variants": {"full": {}, "baseline": {"controller_overrides": {"supervisor": {"enabled": False}}}},
+    }
+    path = _write(tmp_path, {**campaign})
+    sc = load_scenario(path)
+    out = tmp_path / "out"
+    summaries = run_campaign(sc.data, path, sc.spec.campaign, out, "reduced", progress=False, workers=1)
+    assert sorted(variant_of(s["run"]) for s in summaries) == ["baseline", "full"]
+    by = {variant_of(s["run"]): s for s in summaries}
+    # the baseline never leaves no_tilt except to fall; the full supervisor does engage
+    assert {x["state"] for x in by["baseline"]["states"]} <= {"no_tilt", "fallen"}
+    assert "tilt" in {x["state"] for x in by["full"]["states"]} or "landing" in {
+        x["state"] for x in by["full"]["states"]
+    }
+    md = (out / "report.md").read_text()
+    assert "| full | 1 |" in md and "| baseline | 1 |" in md

@@ -85,7 +85,13 @@ class CampaignSpec(_Strict):
         "cluster instead of the local process pool (needs the 'distributed' package: pip install "
         "'toolbox[dask]'); the workers must see the scenario's config files and the output folder.",
     )
-    report: Literal["table", "fig8"] = Field(default="table")
+    variants: dict[str, dict[str, Any]] = Field(
+        default_factory=dict,
+        description="Controller (or any) variants: every run is made once per variant, its overrides "
+        "deep-merged last (e.g. {linear: {}, baseline: {controller_overrides: {supervisor: "
+        "{enabled: false}}}}).",
+    )
+    report: Literal["table", "fig8", "comparison"] = Field(default="table")
 
     @model_validator(mode="after")
     def _not_empty(self) -> CampaignSpec:
@@ -147,7 +153,22 @@ def expand_runs(base: dict[str, Any], spec: CampaignSpec) -> list[tuple[RunSpec,
             name = "grid_" + "_".join(label)
             d["name"] = name
             out.append((RunSpec(name=name), d))
+    if spec.variants:
+        expanded = []
+        for vname, overrides in spec.variants.items():
+            if not vname.replace("_", "").replace("-", "").isalnum():
+                raise ConfigError(f"campaign.variants: name {vname!r} must be letters, digits, '_' or '-'")
+            for run, d in out:
+                dv = deep_merge(d, overrides)
+                dv["name"] = f"{run.name}__{vname}"
+                expanded.append((run.model_copy(update={"name": dv["name"]}), dv))
+        out = expanded
     return out
+
+
+def variant_of(run_name: str) -> str | None:
+    """The variant a run name belongs to (``<run>__<variant>``), or None."""
+    return run_name.rsplit("__", 1)[1] if "__" in run_name else None
 
 
 def _label(path: str, value: Any) -> str:
@@ -375,6 +396,10 @@ def write_campaign_report(
     atomic.write_json(out / "results.json", summaries)
     if spec.report == "fig8":
         md, png = fig8_report(summaries, scenario)
+    elif spec.report == "comparison":
+        from .campaign_report import comparison_report
+
+        md, png = comparison_report(summaries, scenario)
     else:
         md, png = table_report(summaries, scenario)
     atomic.write_bytes(out / "report.png", png)

@@ -133,3 +133,71 @@ def _png(fig) -> bytes:
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     return buf.getvalue()
+
+
+def _variant(s: dict[str, Any]) -> str:
+    name = s["run"]
+    return name.rsplit("__", 1)[1] if "__" in name else "default"
+
+
+def comparison_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> tuple[str, bytes]:
+    """Closed-loop comparison of controller variants over one push grid: a table per controller and
+    recovery maps (push force × duration, coloured by outcome)."""
+    variants: dict[str, list[dict[str, Any]]] = {}
+    for s in summaries:
+        variants.setdefault(_variant(s), []).append(s)
+    lines = [
+        f"# Closed-loop comparison: {scenario.get('name', '')}",
+        "",
+        scenario.get("description", ""),
+        "",
+        "| controller | runs | recovered | largest recovered ψ̇_d [rad/s] | median ψ_m [rad] | "
+        "median ψ̇_i [rad/s] | median l_r [m] | step median [ms] | step p90 [ms] | step max [ms] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, runs in variants.items():
+        rec = [s for s in runs if s["recovered"]]
+        best = max((s["psi_dot_d"] for s in rec), default=None)
+        med = {k: (float(np.median([s[k] for s in rec])) if rec else None) for k in ("psi_max", "l_r")}
+        imps = [abs(s["psi_dot_impact"]) for s in rec if s["psi_dot_impact"] is not None]
+        st = [s["solve_time_s"] for s in runs if s["solve_time_s"]["median"] is not None]
+        step = (
+            [
+                float(np.median([x["median"] for x in st])) * 1e3,
+                float(np.median([x["p90"] for x in st])) * 1e3,
+                max(x["max"] for x in st) * 1e3,
+            ]
+            if st
+            else [None, None, None]
+        )
+        lines.append(
+            f"| {name} | {len(runs)} | {len(rec)} ({100 * len(rec) / len(runs):.0f} %) | {_fmt(best)} | "
+            f"{_fmt(med['psi_max'], 3)} | {_fmt(float(np.median(imps)) if imps else None)} | "
+            f"{_fmt(med['l_r'])} | {_fmt(step[0], 3)} | {_fmt(step[1], 3)} | {_fmt(step[2], 3)} |"
+        )
+    lines += [
+        "",
+        "## Per run",
+        "",
+        "| run | controller | force [N] | t_d [s] | ψ̇_d | recovered | ψ_m | ψ̇_i | l_r |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for s in summaries:
+        lines.append(
+            f"| {s['run'].rsplit('__', 1)[0]} | {_variant(s)} | {_fmt(_force(s), 1)} | {_fmt(s['t_d'])} | "
+            f"{_fmt(s['psi_dot_d'])} | {_fmt(s['recovered'])} | {_fmt(s['psi_max'], 3)} | "
+            f"{_fmt(_impact(s))} | {_fmt(s['l_r'])} |"
+        )
+    fig, axes = plt.subplots(
+        1, len(variants), figsize=(4.2 * len(variants), 3.8), squeeze=False, constrained_layout=True
+    )
+    for ax, (name, runs) in zip(axes[0], variants.items(), strict=True):
+        for s in runs:
+            colour = "C2" if s["recovered"] else ("C3" if s["fell"] else "C1")
+            ax.scatter(_force(s), s["t_d"], c=colour, s=60, edgecolors="k")
+        ax.set_title(name)
+        ax.set_xlabel("push force [N]")
+        ax.set_ylabel("push duration [s]")
+        ax.grid(alpha=0.3)
+    fig.suptitle("recovery map: green recovered, red fell, orange neither")
+    return "\n".join(lines) + "\n", _png(fig)
