@@ -3,7 +3,7 @@ name: driving_push
 description: Driving at 0.3 m/s, a medium push from behind
 robot: ../configs/robots/pepper.yaml
 controller: ../configs/controllers/paper.yaml
-backend: reduced
+backend: pybullet
 duration: 3.0
 initial: {base_velocity: [0.3, 0.0], yaw: 0.0}
 reference: {base_velocity: [0.3, 0.0], yaw_rate: 0.0}

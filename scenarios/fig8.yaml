@@ -5,7 +5,7 @@ name: fig8
 description: The push-recovery table of the paper's Fig. 8 (pushes from behind, standing still), reproduced.
 robot: ../configs/robots/pepper.yaml
 controller: ../configs/controllers/paper.yaml
-backend: reduced
+backend: pybullet
 duration: 4.0
 pushes:
   - {force: [60.0, 0.0, 0.0], height: 0.9, start: 0.2, duration: 0.2, profile: half_sine}

@@ -3,7 +3,7 @@ name: medium_push_baseline
 description: The medium push of Fig. 6 with the baseline controller of reference [1]
 robot: ../configs/robots/pepper.yaml
 controller: ../configs/controllers/paper.yaml
-backend: reduced
+backend: pybullet
 controller_overrides:
   supervisor: {enabled: false}
 duration: 3.0

@@ -3,7 +3,7 @@ name: side_push
 description: Standing still, pushed from the right side toward +y
 robot: ../configs/robots/pepper.yaml
 controller: ../configs/controllers/paper.yaml
-backend: reduced
+backend: pybullet
 duration: 3.0
 pushes:
   - {force: [0.0, 80.0, 0.0], height: 0.9, start: 0.2, duration: 0.2, profile: half_sine}

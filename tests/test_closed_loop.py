@@ -13,7 +13,7 @@ from .conftest import SCENARIOS
 
 def _run(name, mpcs=None):
     scenario = load_scenario(SCENARIOS / f"{name}.yaml")
-    return run_scenario(scenario, mpcs=mpcs)
+    return run_scenario(scenario, backend="reduced", mpcs=mpcs)
 
 
 def _states(summary):

@@ -18,7 +18,7 @@ from .conftest import SCENARIOS
 @pytest.fixture(scope="module")
 def medium_result(paper_mpcs):
     sc = load_scenario(SCENARIOS / "medium_push.yaml")
-    run = run_scenario(sc, mpcs=paper_mpcs, fine_substeps=10)
+    run = run_scenario(sc, backend="reduced", mpcs=paper_mpcs, fine_substeps=10)
     pushes = [Push(tuple(p.force), p.height, p.start, p.duration, p.profile) for p in sc.spec.pushes]
     robot = Robot(sc.robot_config)
     return robot, run, compare_logs(robot, {"medium": (run.fine_log, pushes)}, horizon=0.3)

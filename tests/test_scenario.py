@@ -80,7 +80,7 @@ def test_push_profiles_have_the_closed_form_impulse():
 
 def test_run_writes_summary_log_and_plots(tmp_path, paper_mpcs):
     scenario = load_scenario(SCENARIOS / "weak_push.yaml")
-    result = run_scenario(scenario, mpcs=paper_mpcs)
+    result = run_scenario(scenario, backend="reduced", mpcs=paper_mpcs)
     paths = write_results(result, scenario, tmp_path / "weak")
     summary = json.loads(paths["summary"].read_text())
     for key in (
@@ -108,7 +108,7 @@ def test_run_writes_summary_log_and_plots(tmp_path, paper_mpcs):
 
 def test_a_failed_write_leaves_the_previous_summary_intact(tmp_path, monkeypatch, paper_mpcs):
     scenario = load_scenario(SCENARIOS / "weak_push.yaml")
-    result = run_scenario(scenario, mpcs=paper_mpcs)
+    result = run_scenario(scenario, backend="reduced", mpcs=paper_mpcs)
     out = tmp_path / "weak"
     write_results(result, scenario, out)
     before = (out / "summary.json").read_bytes()

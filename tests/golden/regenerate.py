@@ -19,7 +19,7 @@ STEPS = 60  # 1.2 s: the push, the lift-off, tilt and landing
 
 def golden_run() -> dict[str, np.ndarray]:
     scenario = load_scenario(HERE.parents[1] / "scenarios" / "medium_push.yaml")
-    log = run_scenario(scenario).log
+    log = run_scenario(scenario, backend="reduced").log
     return {k: log[k][:STEPS] for k in KEYS}
 
 
