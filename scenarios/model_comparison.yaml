@@ -18,4 +18,5 @@ campaign:
     pushes.0.duration: [0.2, 0.4]
   variants:
     linear: {}
+    nonlinear: {controller_overrides: {tilt: {model: nonlinear}}}
     baseline: {controller_overrides: {supervisor: {enabled: false}}}

@@ -185,9 +185,62 @@ class NoTiltSection(_Strict):
 
 
 class TiltSection(_Strict):
-    """Options of the tilt MPC."""
+    """Options of the tilt MPC: its weights, which model it predicts with, and the nonlinear solver."""
+
+    class Nonlinear(_Strict):
+        """The SQP of the nonlinear tilt MPC (``model: nonlinear``, :mod:`toolbox.mpc.tilt_nonlinear`).
+
+        No body inertias about the CoMs: the robot config has two point masses (as the paper and the
+        reduced-model plant), so the angular momentum about the pivot is that of their motion.
+        """
+
+        sqp_iterations: int = Field(
+            default=1,
+            ge=1,
+            le=100,
+            description="SQP iterations per control period: 1 is the real-time iteration (one QP per "
+            "step, warm-started from the previous solution shifted); more iterate to convergence.",
+        )
+        cold_start_iterations: int = Field(
+            default=3,
+            ge=1,
+            le=100,
+            description="SQP iterations of a cold start, from zero jerks and Ψ = Ψ̇ = 0: after a reset "
+            "(no previous solution) or when the warm-started iterate is rejected; at least "
+            "sqp_iterations are done.",
+        )
+        hessian: Literal["gauss_newton", "exact"] = Field(
+            default="gauss_newton",
+            description="'gauss_newton': the objective's constant diagonal Hessian (the objective is "
+            "quadratic in the lifted variables); 'exact': the Lagrangian Hessian, regularised to keep the "
+            "QPs convex (slower: ~3 ms per iteration, linear convergence).",
+        )
+        tolerance: float = Field(
+            default=1e-8,
+            gt=0.0,
+            le=1e-2,
+            description="The SQP stops before sqp_iterations once its primal (rad, rad/s, m/s, m/s², m) "
+            "and dual infeasibilities are below this.",
+        )
+        integration_steps: int = Field(
+            default=2, ge=1, le=20, description="RK4 sub-steps per sampling period T for ψ, ψ̇."
+        )
+        initial_acceleration: Literal["measured", "model"] = Field(
+            default="measured",
+            description="'measured': the prediction starts from the state's ψ̈₀, the difference with "
+            "the model's ψ̈ fading linearly over the first sample (as the linear MPC's cubic ψ does); "
+            "'model': ψ̈₀ is ignored, the model alone gives ψ̈.",
+        )
 
     weights: TiltWeights
+    model: Literal["linear", "nonlinear"] = Field(
+        default="linear",
+        description="'linear': the paper's tilt MPC, linearised rotation (4) and relation (7), a QP; "
+        "'nonlinear': the exact rotation (3), heights changing with ψ, solved by SQP.",
+    )
+    nonlinear: TiltSection.Nonlinear = Field(
+        default_factory=lambda: TiltSection.Nonlinear(), description="Solver of model 'nonlinear'."
+    )
 
 
 class LandingSection(_Strict):

@@ -86,11 +86,18 @@ def build_mpcs(robot: Robot, config: ControllerConfig, backend: str | None = Non
 
     The result can be passed to several :class:`Controller` objects of the same robot and config
     that run one after the other (each controller resets the MPCs' previous plans when it starts).
+    With ``config.tilt.model == 'nonlinear'`` the tilt MPCs are
+    :class:`~toolbox.mpc.tilt_nonlinear.NonlinearTiltMpc` (same interface, solved by SQP).
     """
+    from .mpc.tilt_nonlinear import build_nonlinear_tilt_mpc
+
     mpcs: MpcSet = {("no_tilt", None): build_mpc(robot, config, "no_tilt", backend=backend)}
     if config.supervisor.enabled:
         for axis in AXIS_NAMES:
-            mpcs[("tilt", axis)] = build_mpc(robot, config, "tilt", axis, backend)
+            if config.tilt.model == "nonlinear":
+                mpcs[("tilt", axis)] = build_nonlinear_tilt_mpc(robot, config, axis, backend)
+            else:
+                mpcs[("tilt", axis)] = build_mpc(robot, config, "tilt", axis, backend)
             mpcs[("landing", axis)] = build_mpc(robot, config, "landing", axis, backend)
     return mpcs
 

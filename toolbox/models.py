@@ -338,3 +338,41 @@ def tilt_dynamics_exact(P: TwoMassParameters, d: float, q, q_dot, q_dd_actuated,
     normal_force = ca.substitute(contact[2], psi_dd, psi_dd_sol)
     f = ca.Function("tilt_dynamics_exact", [qs, qds, qdda, F, G], [psi_dd_sol, cop, normal_force])
     return f(q, q_dot, q_dd_actuated, force, force_height_moment)
+
+
+# --------------------------------------------------------------------------------------------------
+# The exact tilt dynamics along the tilt direction only (for the nonlinear tilt MPC)
+# --------------------------------------------------------------------------------------------------
+
+
+def tilt_dynamics_along_direction(
+    P: TwoMassParameters, d: float, b_bar, b_bar_dot, b_bar_dd, offset, offset_dot, offset_dd, psi, psi_dot
+):
+    """ψ̈ of :func:`tilt_dynamics_exact` for a motion along the tilt direction only, without pushes.
+
+    The specialisation the tilt MPC predicts with (its frame: x along the outward normal of the axis,
+    θ = 0): the base bar position ``b̄`` and the bar offset ``o = c̄ − b̄`` of the upper body move along x
+    only, nothing moves along the axis, the heading is constant (θ̇ = 0, as in the linear tilt MPC) and
+    no push acts. Everything else is :func:`tilt_dynamics_exact` unchanged: the exact rotation (3) of
+    both point masses about the axis at ``p^x = b̄ + d`` (6), their vertical motion and the pivot
+    acceleration, equation (1) with ``L̇ = 0`` about each CoM (the angular momentum about the pivot is
+    carried by the motion of the two point masses).
+
+    Args:
+        P: two-mass parameters.
+        d: distance from the base CoM projection to the axis, m.
+        b_bar, b_bar_dot, b_bar_dd: base bar position (m), velocity (m/s), acceleration (m/s²) along x.
+        offset, offset_dot, offset_dd: ``c̄ − b̄`` along x and its rates (m, m/s, m/s²).
+        psi, psi_dot: tilt angle (rad) and rate (rad/s).
+
+    Returns:
+        ``(psi_dd, normal_force)``: ψ̈ (rad/s²) and the vertical contact force (N, valid while > 0).
+    """
+    zero = 0.0 * psi
+    q = ca.vertcat(b_bar, zero, offset, zero, zero, psi)
+    q_dot = ca.vertcat(b_bar_dot, zero, offset_dot, zero, zero, psi_dot)
+    q_dd_actuated = ca.vertcat(b_bar_dd, zero, offset_dd, zero, zero)
+    psi_dd, _, normal_force = tilt_dynamics_exact(
+        P, d, q, q_dot, q_dd_actuated, ca.DM.zeros(3), ca.DM.zeros(3)
+    )
+    return psi_dd, normal_force
