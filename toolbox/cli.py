@@ -219,8 +219,8 @@ def cmd_export(args: argparse.Namespace) -> int:
     print(
         f"verify: {c.n_states} recorded states, supervisor decisions "
         f"{'identical' if c.decisions_identical else 'DIFFER'}, max |command difference| "
-        f"{c.max_command_difference:.3g} (tolerance {report.tolerance:g}); states {c.states_visited}; "
-        f"fallbacks {c.fallbacks}"
+        f"{c.max_command_difference:.3g} (other numbers {c.max_number_difference:.3g}; tolerance "
+        f"{report.tolerance:g}); states {c.states_visited}; fallbacks {c.fallbacks}"
     )
     print(f"verify: example program: {report.example}")
     if report.valgrind is not None:
