@@ -17,12 +17,14 @@ from scipy.spatial.transform import Rotation
 from toolbox.estimation import (
     DEFAULT_ANGLE_TOLERANCE,
     DEFAULT_PSI_DDOT_CUTOFF_HZ,
+    AxisSelector,
     ImuModel,
     ImuNoise,
     TiltEstimate,
     TiltEstimator,
 )
 from toolbox.madgwick import DEFAULT_BETA
+from toolbox.tilt_axis import select_tilt_axis, tilt_angle_about
 
 G = 9.81
 RATE = 100.0
@@ -360,3 +362,39 @@ def test_tilt_estimator_update_validation(robot):
         est.update(0.01, [0.0, np.inf, 0.0], [0.0, 0.0, G])
     with pytest.raises(ValueError, match=r"accel must be a finite 3-vector \(m/s\^2, base frame\)"):
         est.update(0.01, np.zeros(3), [0.0, 0.0])
+
+
+# ------------------------------------------------------------------------------------------------
+# Fast paths: the same numbers as the reference functions
+# ------------------------------------------------------------------------------------------------
+
+
+def test_imu_noise_is_the_generator_sequence():
+    """Noise drawn ahead in blocks: sample k uses normals 6k..6k+2 (gyro) and 6k+3..6k+5 (accel) of
+    ``default_rng(seed)``, as if drawn one sample at a time."""
+    noise = ImuNoise()
+    imu = ImuModel(noise, seed=11)
+    normals = np.random.default_rng(11).standard_normal(6 * 300).reshape(300, 6)
+    w, f = np.array([0.1, 0.0, -0.2]), np.array([0.0, 0.3, G])
+    for k in range(300):
+        s = imu.measure(k * DT, w, f)
+        np.testing.assert_allclose(s.gyro, w + noise.gyro_bias + noise.gyro_noise_std * normals[k, :3])
+        np.testing.assert_allclose(s.accel, f + noise.accel_bias + noise.accel_noise_std * normals[k, 3:])
+
+
+def test_axis_selector_is_select_tilt_axis(robot):
+    selector = AxisSelector(robot)
+    rng = np.random.default_rng(5)
+    for _ in range(500):
+        up = np.array([*rng.normal(0.0, 0.05, 2), 1.0])
+        up /= np.linalg.norm(up)
+        rate = rng.normal(0.0, 0.1, 3)
+        tol = float(rng.choice([0.0, 0.01, 0.05]))
+        expected = select_tilt_axis(robot, up, rate, tol)
+        axis, psi = selector.select(tuple(up), tuple(rate), tol)
+        assert axis == expected.axis and psi == pytest.approx(expected.psi, abs=1e-12)
+        assert selector.select(tuple(up), None, tol) == (
+            (expected.axis, pytest.approx(expected.psi, abs=1e-12)) if expected.psi > tol else (None, 0.0)
+        )
+        for name in AXES:
+            assert selector.angle_about(name, tuple(up)) == pytest.approx(tilt_angle_about(robot, name, up))

@@ -312,6 +312,63 @@ def test_bad_arguments(plant):
         plant.step(Command(), -1.0, [])
 
 
+def test_truth_is_a_fresh_object_each_call(plant):
+    plant.reset()
+    plant.step(Command(), 0.04, [])
+    a = plant.truth()
+    a.b[:] = 99.0
+    a.cop[:] = 99.0
+    b = plant.truth()
+    assert b is not a and np.abs(b.b).max() < 1.0 and np.abs(b.cop).max() < 1.0
+
+
+def test_wheel_speeds_at_reset_are_those_of_the_initial_velocity(plant, geometry):
+    """The wheel sensors are consistent with the state from t = 0: rolling speed r_i · v / radius."""
+    v = np.array([0.4, -0.2])
+    plant.reset(base_velocity=v, yaw=0.3)
+    c, sn = math.cos(0.3), math.sin(0.3)
+    v_base = np.array([c * v[0] + sn * v[1], -sn * v[0] + c * v[1]])
+    speeds = plant.wheel_velocities()
+    for w, r in geometry.rolling_directions.items():
+        assert speeds[w] == pytest.approx(float(r @ v_base) / geometry.wheel_radius, abs=1e-3)
+
+
+@pytest.mark.parametrize("joints", [("HipRoll", "HipPitch"), ("HipRoll", "HipPitch", "KneePitch")])
+def test_fast_chain_offset_is_the_lumped_chain(robot, joints):
+    """The IK's trigonometric form of the upper-body CoM equals the chain it was built from."""
+    p = PybulletPlant(robot, PybulletPlantConfig(ik_joints=joints))
+    try:
+        assert p._ik_offset.exact
+        rng = np.random.default_rng(1)
+        for q in rng.uniform(-1.0, 1.0, size=(20, len(joints))):
+            expected = p._ik_chain.com(q)[:2] - p._ik_b
+            np.testing.assert_allclose(p.upper_body_offset(q), expected, atol=1e-12)
+            J = np.array(p._ik_offset.jacobian(q)).T
+            np.testing.assert_allclose(J, p._ik_chain.jacobian(q)[:2], atol=1e-8)
+        target = np.array([0.05, -0.03])
+        np.testing.assert_allclose(p.upper_body_offset(p.solve_ik(target)), target, atol=1e-6)
+    finally:
+        p.close()
+
+
+def test_upper_body_collides_with_the_ground_once_it_comes_near(plant):
+    """Standing, the upper links' ground collisions are off (never near the ground); after a fall they
+    are on, and the torso lies on the floor instead of going through it."""
+    import pybullet
+
+    plant.reset()
+    assert not plant._upper_collisions
+    plant.reset()
+    push = Push(force=(500.0, 0.0, 0.0), height=PUSH_HEIGHT, start=0.05, duration=0.2)
+    for _ in range(100):  # 2 s
+        s = plant.step(Command(), 0.02, [push])
+    assert s.fallen and plant._upper_collisions
+    lowest = min(
+        pybullet.getAABB(plant._body, i, physicsClientId=plant._cid)[0][2] for i in plant._upper_indices
+    )
+    assert lowest > -0.02
+
+
 @pytest.mark.slow
 def test_real_time_factor_of_pybullet_stepping(plant):
     """stepSimulation alone (no Python control): ≥ 20× real time standing, ≥ 10× in a tilt (CPU time;

@@ -54,17 +54,73 @@ FALLBACK_CODE = {f: i for i, f in enumerate(FALLBACKS)}
 
 
 def make_plant(name: str, robot: Robot, **options: Any) -> PlantBackend:
-    """The simulation backend ``name`` ('reduced' or 'pybullet') for ``robot``."""
+    """The simulation backend ``name`` ('reduced' or 'pybullet') for ``robot``.
+
+    'reduced': ``options`` are :class:`~toolbox.plants.reduced.ReducedPlant`'s arguments.
+
+    'pybullet': the controller sees the state estimated from the robot's sensors by default
+    (:class:`~toolbox.estimation.PepperStateEstimator`: IMU with noise → Madgwick tilt, wheel odometry,
+    direct kinematics; the truth is still logged beside it). Options:
+
+    * ``estimator``: True (default) for that estimator with its default options, a
+      :class:`~toolbox.estimation.PepperEstimatorConfig` or a mapping of its fields (``imu_noise`` may
+      be a mapping of :class:`~toolbox.estimation.ImuNoise` fields) for other options, False or None
+      for the truth (no estimator), or any object with the plant's ``StateEstimator`` interface;
+    * ``config``: a :class:`~toolbox.plants.pybullet_plant.PybulletPlantConfig`;
+    * any field of ``PybulletPlantConfig`` (e.g. ``gui=True``), applied on top of ``config``.
+    """
     if name == "reduced":
         from .plants.reduced import ReducedPlant
 
         return ReducedPlant(robot, **options)
     if name == "pybullet":
         try:
-            from .plants.pybullet_plant import PybulletPlant
+            from .plants.pybullet_plant import PybulletPlant, PybulletPlantConfig
         except ImportError as exc:
             raise ToolboxError(f"backend 'pybullet' is not available: {exc}") from None
-        return PybulletPlant(robot, **options)
+        import dataclasses
+
+        from .estimation import ImuNoise, PepperEstimatorConfig, PepperStateEstimator
+
+        options = dict(options)
+        estimator = options.pop("estimator", True)
+        config = options.pop("config", None)
+        if config is not None and not isinstance(config, PybulletPlantConfig):
+            raise ToolboxError(f"plant option 'config' must be a PybulletPlantConfig, got {config!r}")
+        known = {f.name for f in dataclasses.fields(PybulletPlantConfig)}
+        unknown = sorted(set(options) - known)
+        if unknown:
+            raise ToolboxError(
+                f"unknown pybullet plant option(s) {unknown}: expected 'estimator', 'config' or fields of "
+                "PybulletPlantConfig"
+            )
+        config = dataclasses.replace(config or PybulletPlantConfig(), **options)
+        if estimator is True:
+            estimator = PepperStateEstimator(robot)
+        elif estimator is False or estimator is None:
+            estimator = None
+        elif isinstance(estimator, PepperEstimatorConfig):
+            estimator = PepperStateEstimator(robot, estimator)
+        elif isinstance(estimator, dict):
+            fields = dict(estimator)
+            names = {f.name for f in dataclasses.fields(PepperEstimatorConfig)}
+            if set(fields) - names:
+                raise ToolboxError(
+                    f"unknown estimator option(s) {sorted(set(fields) - names)}: expected fields of "
+                    "PepperEstimatorConfig"
+                )
+            if isinstance(fields.get("imu_noise"), dict):
+                try:
+                    fields["imu_noise"] = ImuNoise(**fields["imu_noise"])
+                except TypeError as exc:  # an unknown field
+                    raise ToolboxError(f"estimator option 'imu_noise': {exc}") from None
+            estimator = PepperStateEstimator(robot, PepperEstimatorConfig(**fields))
+        elif not callable(getattr(estimator, "update", None)):
+            raise ToolboxError(
+                "plant option 'estimator' must be True, False, a PepperEstimatorConfig, a mapping of its "
+                f"fields or an estimator with an update() method, got {estimator!r}"
+            )
+        return PybulletPlant(robot, config, estimator=estimator)
     raise ToolboxError(f"backend must be one of ['reduced', 'pybullet'], got {name!r}")
 
 

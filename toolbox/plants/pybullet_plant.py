@@ -44,8 +44,10 @@ motors (``arm_joints="position"``).
 
 **Sensors**: :meth:`PybulletPlant.imu_sample` (true gyrometer and accelerometer of the base IMU),
 :meth:`~PybulletPlant.joint_positions`, :meth:`~PybulletPlant.wheel_velocities`; an estimator given to
-the constructor (:class:`StateEstimator`) is fed with them every ``estimator_period`` and answers
-:meth:`~PybulletPlant.observe` (without one, ``observe`` is the truth).
+the constructor (:class:`StateEstimator`, e.g. :class:`toolbox.estimation.PepperStateEstimator`) is
+fed with them every ``estimator_period`` and answers :meth:`~PybulletPlant.observe` (without one,
+``observe`` is the truth). :meth:`~PybulletPlant.upper_body_offset` is the upper body's direct
+kinematics (the IK's chain) for an estimator.
 
 **Pushes**: ``Push.force_at(t)`` (at the middle of each physics step) is applied in the world frame at
 a point fixed on the torso, the point that was at ``Push.height`` above the ground on the vertical
@@ -61,6 +63,18 @@ velocities and accelerations by finite differences (over one physics step, and o
 zeros while the three wheels are on the ground). ``wheels_in_contact``: normal force above
 ``contact_threshold``. ``fallen`` (latched): base tilt beyond ``fallen_angle`` or any other part of the
 robot on the ground; the wheels then stop driving.
+
+**Speed** (``benchmarks/bench_sim.py``; 1 kHz physics, 20 ms control): every physics step makes one
+base-pose, one base-velocity and one contact query, one ``applyExternalForce`` and one
+``applyExternalTorque`` for the three wheels' traction (their sum and moment about the base's inertial
+origin: the wrench PyBullet makes of forces at points), one ``applyExternalForce`` per active push and,
+while the upper body moves, one motor command for the IK joints, with plain floats in between. The bar
+positions are sampled only at the four physics steps of a control period the finite differences need,
+the truth is computed once per state, the IK uses an exact trigonometric form of its chain's CoM
+(:class:`_ChainOffset`), friction is pyramidal and the ground a static rigid body (both: the same
+result, bit for bit), and the upper body's ground collisions are computed only once it comes near the
+ground (:data:`UPPER_COLLISION_HEIGHT`). ``stepSimulation`` itself (50 solver iterations) is then
+about a third of a closed-loop run, the controller a fifth, the estimator a tenth.
 
 Frames and units: world frame z up, SI units. The base frame has x forward, y left.
 """
@@ -78,6 +92,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from ..config import AXIS_NAMES
+from ..estimation import AxisSelector
 from ..exceptions import ConfigError
 from ..kinematics import (
     DEFAULT_LINKS_PATH,
@@ -92,12 +107,22 @@ from ..kinematics import (
     point_in_frame,
 )
 from ..robot import Robot
-from ..tilt_axis import select_tilt_axis, tilt_angle_about, tilt_axis_direction
+from ..tilt_axis import tilt_axis_direction
 from ..urdf import build_urdf
 from .base import Command, PlantState, Push
 from .reduced import ContactEvent
 
 LEG_JOINTS = ("HipRoll", "HipPitch", "KneePitch")
+
+UPPER_COLLISION_HEIGHT = 0.15
+"""m: the upper body's collisions with the ground are computed only once one of its links' bounding
+boxes comes below this height (or the robot has fallen), until the next reset. Standing, its lowest box
+is 0.33 m up; checked every :data:`UPPER_COLLISION_CHECK_EVERY` physics steps (10 ms: 15 m/s would be
+needed to cross the margin unseen). The narrow phase of the three upper links against the plane is 10 %
+of a physics step, and they cannot touch the ground before, so the simulation is unchanged."""
+
+UPPER_COLLISION_CHECK_EVERY = 10
+"""Physics steps between two checks of :data:`UPPER_COLLISION_HEIGHT`."""
 
 
 @dataclass(frozen=True)
@@ -253,8 +278,16 @@ class ImuSample:
 class StateEstimator(Protocol):
     """What the plant needs of an estimator to answer :meth:`PybulletPlant.observe` with it.
 
-    ``update`` is called every ``estimator_period`` during :meth:`PybulletPlant.step` (and at reset);
-    an optional ``reset()`` method is called by :meth:`PybulletPlant.reset` first.
+    ``update`` is called every ``estimator_period`` during :meth:`PybulletPlant.step` (and at reset).
+    Optional methods, called when the estimator has them:
+
+    * ``attach(plant)``: once, by the plant's constructor before its first reset (the estimator takes
+      the plant's geometry, kinematics and ``estimator_period``);
+    * ``reset()``: by :meth:`PybulletPlant.reset`, first;
+    * ``initialize(state)``: by :meth:`PybulletPlant.reset` after ``reset()``, with the true state at
+      t = 0 (the known starting pose an odometry integrates from).
+
+    :class:`toolbox.estimation.PepperStateEstimator` is the estimator from the robot's sensors.
     """
 
     def update(
@@ -285,13 +318,13 @@ class ContactForces:
 @dataclass
 class _Sample:
     t: float
-    b: np.ndarray  # bar position of the base CoM (2,)
-    c: np.ndarray  # bar position of the upper-body CoM (2,)
-    omega: np.ndarray  # base angular velocity, world (3,)
+    b: tuple[float, float]  # bar position of the base CoM
+    c: tuple[float, float]  # bar position of the upper-body CoM
+    omega: tuple[float, float, float]  # base angular velocity, world
     yaw: float
 
 
-@dataclass
+@dataclass(slots=True)
 class _Wheel:
     """State of one wheel's traction loop (tuples: plain floats are faster than numpy here)."""
 
@@ -308,6 +341,126 @@ class _Wheel:
 
 def _quat_matrix(p: Any, quat) -> np.ndarray:
     return np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+
+
+def _trig_basis(q) -> list[float]:
+    """⊗_k (1, cos q_k, sin q_k): the products of one of 1, cos, sin of every joint (3ⁿ terms, the first
+    joint's factor varying slowest)."""
+    phi = [1.0]
+    for v in q:
+        c, s = math.cos(v), math.sin(v)
+        phi = [f * g for f in phi for g in (1.0, c, s)]
+    return phi
+
+
+def _trig_basis_derivative(q, k: int) -> list[float]:
+    """∂/∂q_k of :func:`_trig_basis`."""
+    phi = [1.0]
+    for j, v in enumerate(q):
+        c, s = math.cos(v), math.sin(v)
+        factors = (0.0, -s, c) if j == k else (1.0, c, s)
+        phi = [f * g for f in phi for g in factors]
+    return phi
+
+
+class _ChainOffset:
+    """The horizontal CoM of a :class:`~toolbox.kinematics.LumpedChain` as an exact trigonometric
+    polynomial of its joints, for the IK and the direct kinematics at the control rate.
+
+    Every lumped group's frame is a product of constant transforms and of one rotation ``R(a, ±q_k)``
+    per revolute joint on its path, each linear in (1, cos q_k, sin q_k) (Rodrigues), so the CoM is
+    ``Cᵀ φ(q)`` with φ = :func:`_trig_basis`. ``C`` is interpolated from the chain's own
+    :meth:`~toolbox.kinematics.LumpedChain.com` at the 3ⁿ grid angles {0, 2π/3, 4π/3}ⁿ (an invertible
+    system) and checked at random postures; the kinematics stay those of the chain (none are written
+    here). If the check fails (e.g. a prismatic joint), ``exact`` is False and the chain is evaluated.
+
+    Cost for the two default IK joints: ~1 µs per CoM, ~5 µs with the Jacobian (the chain: ~150 µs per CoM,
+    ~600 µs per central-difference Jacobian).
+    """
+
+    def __init__(self, chain: LumpedChain, origin_xy: np.ndarray, tolerance: float = 1e-10):
+        self.chain = chain
+        self.origin = (float(origin_xy[0]), float(origin_xy[1]))
+        n = len(chain.free_joints)
+        grid = np.array(np.meshgrid(*[[0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0]] * n, indexing="ij"))
+        grid = grid.reshape(n, -1).T
+        basis = np.array([_trig_basis(q) for q in grid])
+        values = np.array([chain.com(q)[:2] for q in grid])
+        coefficients = np.linalg.solve(basis, values)  # (3ⁿ, 2)
+        self._cx = coefficients[:, 0].tolist()
+        self._cy = coefficients[:, 1].tolist()
+        self._cx[0] -= self.origin[0]
+        self._cy[0] -= self.origin[1]
+        rng = np.random.default_rng(0)
+        checks = rng.uniform(-math.pi, math.pi, size=(8, n))
+        self.exact = all(
+            max(abs(a - b) for a, b in zip(self._fit(q), chain.com(q)[:2] - origin_xy, strict=True))
+            < tolerance
+            for q in checks
+        )
+
+    def _fit(self, q) -> tuple[float, float]:
+        phi = _trig_basis(q)
+        return (
+            sum(c * f for c, f in zip(self._cx, phi, strict=True)),
+            sum(c * f for c, f in zip(self._cy, phi, strict=True)),
+        )
+
+    def offset(self, q) -> tuple[float, float]:
+        """(x, y) of the CoM minus ``origin_xy`` in the chain's root frame, m."""
+        if self.exact:
+            if len(q) != 2:
+                return self._fit(q)
+            c1, s1, c2, s2 = math.cos(q[0]), math.sin(q[0]), math.cos(q[1]), math.sin(q[1])
+            x, y = self._cx, self._cy
+            return (
+                x[0]
+                + x[1] * c2
+                + x[2] * s2
+                + c1 * (x[3] + x[4] * c2 + x[5] * s2)
+                + s1 * (x[6] + x[7] * c2 + x[8] * s2),
+                y[0]
+                + y[1] * c2
+                + y[2] * s2
+                + c1 * (y[3] + y[4] * c2 + y[5] * s2)
+                + s1 * (y[6] + y[7] * c2 + y[8] * s2),
+            )
+        com = self.chain.com(q)
+        return float(com[0]) - self.origin[0], float(com[1]) - self.origin[1]
+
+    def jacobian(self, q) -> list[tuple[float, float]]:
+        """∂(x, y)/∂q_k for each joint k (columns of the 2 × n Jacobian), m/rad."""
+        return self.offset_and_jacobian(q)[1]
+
+    def offset_and_jacobian(self, q) -> tuple[tuple[float, float], list[tuple[float, float]]]:
+        """:meth:`offset` and :meth:`jacobian` at once (one evaluation of the trigonometric terms)."""
+        if not self.exact:
+            J = self.chain.jacobian(q)
+            return self.offset(q), [(float(J[0, k]), float(J[1, k])) for k in range(J.shape[1])]
+        n = len(q)
+        if n == 2:  # the default IK joints: φ = (1, c₁, s₁) ⊗ (1, c₂, s₂), explicitly
+            c1, s1, c2, s2 = math.cos(q[0]), math.sin(q[0]), math.cos(q[1]), math.sin(q[1])
+            out = []
+            for k in (self._cx, self._cy):
+                a0, a1, a2 = (k[i] + k[i + 1] * c2 + k[i + 2] * s2 for i in (0, 3, 6))
+                b0, b1, b2 = (k[i + 2] * c2 - k[i + 1] * s2 for i in (0, 3, 6))
+                out.append((a0 + c1 * a1 + s1 * a2, c1 * a2 - s1 * a1, b0 + c1 * b1 + s1 * b2))
+            (x, x1, x2), (y, y1, y2) = out
+            return (x, y), [(x1, y1), (x2, y2)]
+        trig = [(math.cos(v), math.sin(v)) for v in q]
+        # φ and its n partial derivatives, built factor by factor (kron of (1, c, s) or (0, −s, c))
+        bases = [[1.0] for _ in range(n + 1)]
+        for j, (c, s) in enumerate(trig):
+            value, slope = (1.0, c, s), (0.0, -s, c)
+            for k in range(n + 1):
+                factors = slope if k == j + 1 else value
+                bases[k] = [f * g for f in bases[k] for g in factors]
+        cx, cy = self._cx, self._cy
+        sums = [
+            (sum(a * f for a, f in zip(cx, b, strict=True)), sum(a * f for a, f in zip(cy, b, strict=True)))
+            for b in bases
+        ]
+        return sums[0], sums[1:]
 
 
 class PybulletPlant:
@@ -352,6 +505,8 @@ class PybulletPlant:
         self.posture = posture
         self.geometry = base_geometry(self.table, posture)
         names = set(self.table.mobile_base.wheel_joints)
+        if len(names) != 3:
+            raise ConfigError(f"the PyBullet plant needs three wheels, the link table has {sorted(names)}")
         if names != set(robot.wheel_positions):
             raise ConfigError(
                 f"robot wheels {sorted(robot.wheel_positions)} differ from the link table's {sorted(names)}"
@@ -366,6 +521,8 @@ class PybulletPlant:
         self._connect()
         self._build_body()
         self._setup_ik()
+        if estimator is not None and hasattr(estimator, "attach"):
+            estimator.attach(self)
         self.reset()
 
     # ------------------------------------------------------------------------------------------
@@ -382,10 +539,17 @@ class PybulletPlant:
             fixedTimeStep=self._dt,
             numSolverIterations=self.config.solver_iterations,
             numSubSteps=0,
+            # pyramid instead of cone friction: the same result with the frictionless wheels (μ = 0 in
+            # every contact of a robot standing or tilting; bit-identical runs), 10 % cheaper per step
+            enableConeFriction=0,
             physicsClientId=self._cid,
         )
         plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=self._cid)
-        self._plane = p.createMultiBody(0.0, plane_shape, physicsClientId=self._cid)
+        # a static rigid body (maximal coordinates), not a multibody: the same contacts (bit-identical
+        # runs), one constraint group less per step (3 % faster)
+        self._plane = p.createMultiBody(
+            0.0, plane_shape, useMaximalCoordinates=True, physicsClientId=self._cid
+        )
         p.changeDynamics(self._plane, -1, lateralFriction=1.0, physicsClientId=self._cid)
 
     def _build_body(self) -> None:
@@ -466,12 +630,30 @@ class PybulletPlant:
         self._cos_fallen = math.cos(cfg.fallen_angle)
         self._a_max = float(self.robot.limits.base_acceleration)
         self._track_events = False
+        # constants of the per-step loop, as plain floats
+        r = self.geometry.wheel_radius
+        self._radius = float(r)
+        self._reach2 = float((r + 0.005) ** 2)
+        self._slew = cfg.clamp_base_acceleration
+        self._cap_motor = cfg.wheel_torque_limit / r
+        self._s_max = cfg.wheel_velocity_limit * r
+        self._kp, self._ki = float(cfg.wheel_velocity_gain), float(cfg.wheel_position_gain)
+        self._mu, self._th = float(cfg.friction), float(cfg.contact_threshold)
+        self._world_frame = p.WORLD_FRAME
+        self._truth_cache: PlantState | None = None
+        self._selector = AxisSelector(self.robot)
+        self._upper_collisions = True
+        self._contact_mask = self._loaded = 0
+        self._touching = False
+        self._fallen = False
         imu = table.sensor_frames.get(table.mobile_base.imu_frame or "")
         imu_local = np.zeros(3) if imu is None else np.asarray(imu.origin_xyz, float)
         if imu is not None and imu.parent != table.mobile_base.root:
             imu_local = point_in_frame(frames, imu.parent, imu.origin_xyz)
         self._imu_local = (inv_li @ np.append(imu_local, 1.0))[:3]
         self._base_rot_local = inv_li[:3, :3]  # base (Tibia) axes in the inertial frame
+        self._imu_local_t = tuple(float(v) for v in self._imu_local)
+        self._posture_joints = {n: v for n, v in self.posture.items() if n in table.joints}
         # position-controlled joints: effort limits and gains
         self._motor_idx = [i for _, i in motor_joints]
         self._motor_names = [n for n, _ in motor_joints]
@@ -495,14 +677,18 @@ class PybulletPlant:
         frames = forward_kinematics(table, self.posture)
         _, b = mass_center(table, link_coms(table, frames), table.base_links())
         self._ik_b = b[:2]
+        self._ik_offset = _ChainOffset(self._ik_chain, self._ik_b)
+        self._ik_lower_t = tuple(float(v) for v in self._ik_lower)
+        self._ik_upper_t = tuple(float(v) for v in self._ik_upper)
 
     # ------------------------------------------------------------------------------------------
     # Inverse kinematics of the upper body
     # ------------------------------------------------------------------------------------------
 
     def upper_body_offset(self, q: np.ndarray) -> np.ndarray:
-        """c̄ − b̄ in the base frame (x, y), m, for the IK joints at ``q`` (others in the posture)."""
-        return self._ik_chain.com(q)[:2] - self._ik_b
+        """c̄ − b̄ in the base frame (x, y), m, for the IK joints at ``q`` (others in the posture): the
+        direct kinematics of the upper body (the IK's chain), also for an estimator's encoders."""
+        return np.array(self._ik_offset.offset(q))
 
     def solve_ik(
         self, offset_base: np.ndarray, q0: np.ndarray | None = None, iterations: int = 8
@@ -510,17 +696,26 @@ class PybulletPlant:
         """IK joint positions (in ``config.ik_joints`` order) placing the upper-body CoM at
         ``offset_base`` (x, y, base frame, m) from the base CoM: damped least squares from ``q0``,
         clamped to the joint limits."""
-        q = np.array(self._q_ik if q0 is None else q0, float)
+        q = [float(v) for v in (self._q_ik if q0 is None else q0)]
         lam2 = self.config.ik_damping**2
-        target = np.asarray(offset_base, float)
+        tx, ty = float(offset_base[0]), float(offset_base[1])
+        chain, lower, upper = self._ik_offset, self._ik_lower_t, self._ik_upper_t
         for _ in range(iterations):
-            err = target - self.upper_body_offset(q)
-            if float(np.abs(err).max()) < 1e-7:
+            (ox, oy), cols = chain.offset_and_jacobian(q)
+            ex, ey = tx - ox, ty - oy
+            if max(abs(ex), abs(ey)) < 1e-7:
                 break
-            J = self._ik_chain.jacobian(q)[:2]
-            dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(2), err)
-            q = np.clip(q + dq, self._ik_lower, self._ik_upper)
-        return q
+            # dq = Jᵀ (J Jᵀ + λ² I)⁻¹ e, J the 2 × n Jacobian of the offset (columns ``cols``)
+            a11 = sum(jx * jx for jx, _ in cols) + lam2
+            a12 = sum(jx * jy for jx, jy in cols)
+            a22 = sum(jy * jy for _, jy in cols) + lam2
+            det = a11 * a22 - a12 * a12
+            zx, zy = (a22 * ex - a12 * ey) / det, (a11 * ey - a12 * ex) / det
+            q = [
+                min(max(v + jx * zx + jy * zy, lo), hi)
+                for v, (jx, jy), lo, hi in zip(q, cols, lower, upper, strict=True)
+            ]
+        return np.array(q)
 
     # ------------------------------------------------------------------------------------------
     # PlantBackend interface
@@ -548,9 +743,15 @@ class PybulletPlant:
         for name, i in self._motor_joints:
             p.resetJointState(body, i, self.posture.get(name, 0.0), 0.0, physicsClientId=cid)
         self._q_ik = np.array([self.posture.get(j, 0.0) for j in self._ik_names])
-        self._motor_target = np.array([self.posture.get(n, 0.0) for n in self._motor_names])
-        self._motor_velocity = np.zeros(len(self._motor_names))
+        self._motor_target = [float(self.posture.get(n, 0.0)) for n in self._motor_names]
+        self._motor_velocity = [0.0] * len(self._motor_names)
         self._ik_slots = [self._motor_names.index(j) for j in self._ik_names]
+        self._ik_motor = (
+            [self._motor_idx[k] for k in self._ik_slots],
+            [self._motor_force[k] for k in self._ik_slots],
+            [self._motor_gain[k] for k in self._ik_slots],
+            [1.0] * len(self._ik_slots),
+        )
         self._offset_ref = Rz[:2, :2] @ self.upper_body_offset(self._q_ik)
         self._apply_motor_targets()
         for w in self._wheels:
@@ -565,8 +766,10 @@ class PybulletPlant:
         self._push_now = (0.0, 0.0, 0.0)
         self._track_events = False
         p.changeDynamics(body, -1, lateralFriction=0.0, physicsClientId=cid)  # frictionless wheels
+        self._set_upper_collisions(False)
         self._refresh()
         self._read_contacts()
+        self._gate_upper_collisions()
         # settle: stand still, wheels holding, then put the base CoM back over the origin exactly
         for _ in range(int(round(self.config.settle_time / self._dt))):
             self._substep()
@@ -583,12 +786,14 @@ class PybulletPlant:
         self._t = 0.0
         self._n_steps = 0
         self._fallen = False
-        self._acc = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        self._vel_before = None  # base velocities before the last physics step (None: at rest)
         self._refresh()
         self._read_contacts()
+        self._measure_wheel_speeds()  # the wheel sensors at t = 0 (the traction loop updates them)
         self.events: list[ContactEvent] = []
         self.last_impact_rate: float | None = None
         self._contact_set = self._wheels_down()
+        self._contact_mask = self._loaded
         self._track_events = True
         # push points: fixed on the torso, at a height above the ground on the vertical of the base CoM
         T_torso = self._torso_pose()
@@ -599,11 +804,13 @@ class PybulletPlant:
         self._push_points: dict[float, tuple[float, float, float]] = {}
         self._reset_velocity = v0.copy()
         self._samples: deque[_Sample] = deque(maxlen=6)
-        self._samples.append(self._sample())
+        self._add_sample()
         self._estimate: PlantState | None = None
         if self.estimator is not None:
             if hasattr(self.estimator, "reset"):
                 self.estimator.reset()
+            if hasattr(self.estimator, "initialize"):
+                self.estimator.initialize(self.truth())
             self._update_estimator()
         return self.truth()
 
@@ -638,28 +845,30 @@ class PybulletPlant:
         q_start = self._q_ik.copy()
         q_end = self.solve_ik(np.array([fwd, left]), q_start) if not self._fallen else q_start
         self._q_ik = q_end
-        rate = (q_end - q_start) / (n * self._dt)
-        moving = bool(np.any(q_end != q_start))
+        q0, dq = q_start.tolist(), (q_end - q_start).tolist()
+        rate = ((q_end - q_start) / (n * self._dt)).tolist()
+        moving = any(d != 0.0 for d in dq)
+        slots = self._ik_slots
         # samples for the finite differences: the last two sub-steps (velocity) and two sub-steps one
         # acceleration window earlier
         w = self._window
         sample_at = {n - 1, n - 2, n - 2 - w, n - 1 - w}
+        estimator, every = self.estimator, self._estimator_every
+        sent = [self._motor_target[k] for k in slots]
         for k in range(n):
-            if moving and not self._fallen:
-                q = q_start + (k + 1) / n * (q_end - q_start)
-                for slot, value, qd in zip(self._ik_slots, q, rate, strict=True):
-                    self._motor_target[slot] = value
-                    self._motor_velocity[slot] = qd
-                self._apply_motor_targets()
+            if moving and not self._fallen:  # joint targets interpolated over the step
+                f = (k + 1) / n
+                sent = [a + f * d for a, d in zip(q0, dq, strict=True)]
+                self._apply_ik_targets(sent, rate)
             self._substep()
             if k in sample_at:
-                self._samples.append(self._sample())
-            if self.estimator is not None and self._n_steps % self._estimator_every == 0:
+                self._add_sample()
+            if estimator is not None and self._n_steps % every == 0:
                 self._update_estimator()
-        if moving:
-            for slot in self._ik_slots:
-                self._motor_velocity[slot] = 0.0
-            self._apply_motor_targets()
+        if moving:  # hold the last target sent
+            for slot, q in zip(slots, sent, strict=True):
+                self._motor_target[slot], self._motor_velocity[slot] = q, 0.0
+            self._apply_ik_targets(sent, [0.0] * len(slots))
         return self.truth()
 
     def observe(self) -> PlantState:
@@ -671,59 +880,85 @@ class PybulletPlant:
         return self._estimate
 
     def truth(self) -> PlantState:
-        """The true state at the current time (a fresh object)."""
-        s = list(self._samples)
+        """The true state at the current time (a fresh object).
+
+        Computed once per state (cached until the next physics step or sample), copied per call."""
+        state = self._truth_cache
+        if state is None:
+            state = self._truth_cache = self._compute_truth()
+        return PlantState(
+            t=state.t,
+            b=state.b.copy(),
+            c=state.c.copy(),
+            yaw=state.yaw,
+            yaw_rate=state.yaw_rate,
+            tilt_axis=state.tilt_axis,
+            psi=state.psi,
+            psi_dot=state.psi_dot,
+            psi_ddot=state.psi_ddot,
+            wheels_in_contact=state.wheels_in_contact,
+            cop=state.cop.copy(),
+            push_force=state.push_force.copy(),
+            fallen=state.fallen,
+        )
+
+    def _compute_truth(self) -> PlantState:
+        s = self._samples
         last = s[-1]
         dt = self._dt
         # velocity pairs: consecutive samples one physics step apart
         pairs = [(s[i], s[i + 1]) for i in range(len(s) - 1) if abs(s[i + 1].t - s[i].t - dt) < 1e-9]
-        ab = ac = np.zeros(2)
-        omega_dot = np.zeros(3)
+        abx = aby = acx = acy = 0.0
+        omega_dot = (0.0, 0.0, 0.0)
         if pairs and pairs[-1][1] is last:
             a, b_ = pairs[-1]
-            vb, vc = (b_.b - a.b) / dt, (b_.c - a.c) / dt
+            vbx, vby = (b_.b[0] - a.b[0]) / dt, (b_.b[1] - a.b[1]) / dt
+            vcx, vcy = (b_.c[0] - a.c[0]) / dt, (b_.c[1] - a.c[1]) / dt
             yaw_rate = (b_.yaw - a.yaw) / dt
             older = [pr for pr in pairs[:-1] if pr[1].t < last.t - 0.5 * dt]
             if older:  # the pair closest to one window back
                 target = last.t - self._window * dt
                 a0, b0 = min(older, key=lambda pr: abs(pr[1].t - target))
                 span = last.t - b0.t
-                ab = (vb - (b0.b - a0.b) / dt) / span
-                ac = (vc - (b0.c - a0.c) / dt) / span
-                omega_dot = (last.omega - b0.omega) / span
+                abx = (vbx - (b0.b[0] - a0.b[0]) / dt) / span
+                aby = (vby - (b0.b[1] - a0.b[1]) / dt) / span
+                acx = (vcx - (b0.c[0] - a0.c[0]) / dt) / span
+                acy = (vcy - (b0.c[1] - a0.c[1]) / dt) / span
+                omega_dot = tuple((x - x0) / span for x, x0 in zip(last.omega, b0.omega, strict=True))
         else:  # just reset: the initial velocity
-            vb = vc = self._reset_velocity.copy()
+            (vbx, vby) = (vcx, vcy) = self._reset_velocity.tolist()
             yaw_rate = 0.0
-        R = self._base_rotation()
-        up = R.T @ np.array([0.0, 0.0, 1.0])
-        omega_base = R.T @ last.omega
         down = self._wheels_down()
         axis, psi, psi_dot, psi_ddot = None, 0.0, 0.0, 0.0
         if len(down) < 3 or self._fallen:
+            axes = self._base_axes()  # the base frame's axes in the world
+            up = tuple(ax[2] for ax in axes)  # world up in the base frame
+            w0, w1, w2 = last.omega
+            omega_base = tuple(ax[0] * w0 + ax[1] * w1 + ax[2] * w2 for ax in axes)
             tol = self.config.tilt_angle_tolerance
-            est = select_tilt_axis(self.robot, up, omega_base, tol)
-            if est.psi > tol:
-                axis, psi = est.axis, est.psi
-            else:  # just lifting off: the edge still on the ground, else the fastest-tilting one
-                axis = self._edge_of(down) or est.axis
+            axis, psi = self._selector.select(up, omega_base, tol)
+            if psi <= tol:  # just lifting off: the edge still on the ground, else the fastest-tilting one
+                axis, psi = self._edge_of(down) or axis, 0.0
                 if axis is not None:
-                    psi = max(0.0, tilt_angle_about(self.robot, axis, up))
+                    psi = max(0.0, self._selector.angle_about(axis, up))
             if axis is not None:
-                u_axis = tilt_axis_direction(self.robot, axis)
-                psi_dot = float(omega_base @ u_axis)
-                psi_ddot = float((R.T @ omega_dot) @ u_axis)
-        b = np.column_stack([last.b, vb, ab])
-        c = np.column_stack([last.c, vc, ac])
-        forces = [w.normal_force for w in self._wheels if w.name in down]
-        if forces and sum(forces) > 0.0:
-            cop = sum(w.normal_force * np.array(w.contact_point[:2]) for w in self._wheels if w.name in down)
-            cop = cop / sum(forces)
-        else:
-            cop = last.b.copy()
+                nx, ny = self._selector.normals[axis]  # the edge direction u = ẑ × n = (−n_y, n_x, 0)
+                d0, d1, d2 = omega_dot
+                (x0, x1, x2), (y0, y1, y2) = axes[0], axes[1]
+                psi_dot = -ny * omega_base[0] + nx * omega_base[1]
+                psi_ddot = -ny * (x0 * d0 + x1 * d1 + x2 * d2) + nx * (y0 * d0 + y1 * d1 + y2 * d2)
+        total = cx = cy = 0.0
+        for w in self._wheels:
+            if w.name in down:
+                f = w.normal_force
+                total += f
+                cx += f * w.contact_point[0]
+                cy += f * w.contact_point[1]
+        cop = (cx / total, cy / total) if down and total > 0.0 else last.b
         return PlantState(
             t=self._t,
-            b=b,
-            c=c,
+            b=np.array([[last.b[0], vbx, abx], [last.b[1], vby, aby]]),
+            c=np.array([[last.c[0], vcx, acx], [last.c[1], vcy, acy]]),
             yaw=last.yaw,
             yaw_rate=float(yaw_rate),
             tilt_axis=axis,
@@ -731,7 +966,7 @@ class PybulletPlant:
             psi_dot=float(psi_dot),
             psi_ddot=float(psi_ddot),
             wheels_in_contact=tuple(down),
-            cop=np.asarray(cop, float),
+            cop=np.array(cop, dtype=float),
             push_force=np.array(self._push_now, dtype=float),
             fallen=self._fallen,
         )
@@ -755,24 +990,53 @@ class PybulletPlant:
 
     def imu_sample(self) -> ImuSample:
         """True gyrometer and accelerometer of the base IMU (frame axes = base frame; the accelerometer
-        at the URDF's position (0.0147, −0.0017, −0.263) m from the ``Tibia`` frame)."""
-        R_in = np.array(self._R).reshape(3, 3)
-        omega = np.array(self._ang)
-        acc, alpha = (np.array(v) for v in self._acc)
-        r = R_in @ self._imu_local
-        a = acc + np.cross(alpha, r) + np.cross(omega, np.cross(omega, r))
-        R_base = R_in @ self._base_rot_local
-        gravity = np.array([0.0, 0.0, -self._g])
+        at the URDF's position (0.0147, −0.0017, −0.263) m from the ``Tibia`` frame).
+
+        ``a = a_O + α × r + ω × (ω × r)`` at the lever arm ``r`` from the base's inertial origin O (its
+        acceleration a_O and α by finite differences over the last physics step), minus gravity, turned
+        into the base frame."""
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._R
+        wx, wy, wz = self._ang
+        (ax, ay, az), (bx, by, bz) = self._step_accelerations()
+        x, y, z = self._imu_local_t
+        rx, ry, rz = r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z
+        # ω × r, then a_O + α × r + ω × (ω × r) − g
+        ux, uy, uz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
+        fx = ax + by * rz - bz * ry + wy * uz - wz * uy
+        fy = ay + bz * rx - bx * rz + wz * ux - wx * uz
+        fz = az + bx * ry - by * rx + wx * uy - wy * ux + self._g
         return ImuSample(
-            t=self._t, angular_velocity=R_base.T @ omega, specific_force=R_base.T @ (a - gravity)
+            t=self._t,
+            angular_velocity=self._to_base_frame(wx, wy, wz),
+            specific_force=self._to_base_frame(fx, fy, fz),
         )
+
+    def _step_accelerations(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """Linear and angular accelerations of the base inertial frame over the last physics step
+        (finite differences, world; zeros right after a reset)."""
+        if self._vel_before is None:
+            return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        (l0, l1, l2), (a0, a1, a2) = self._vel_before
+        (m0, m1, m2), (b0, b1, b2) = self._lin, self._ang
+        dt = self._dt
+        return (
+            ((m0 - l0) / dt, (m1 - l1) / dt, (m2 - l2) / dt),
+            ((b0 - a0) / dt, (b1 - a1) / dt, (b2 - a2) / dt),
+        )
+
+    def _to_base_frame(self, x: float, y: float, z: float) -> np.ndarray:
+        """A world vector in the base (``Tibia``) frame, from the cached pose."""
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._R
+        # inertial frame first (Rᵀ v), then the base axes (columns of _base_rot_local)
+        ix, iy, iz = r00 * x + r10 * y + r20 * z, r01 * x + r11 * y + r21 * z, r02 * x + r12 * y + r22 * z
+        return np.array([ex * ix + ey * iy + ez * iz for ex, ey, ez in self._base_axes_local])
 
     def joint_positions(self) -> dict[str, float]:
         """Positions of the simulated joints (rad): the legs, and the arms/head (posture if rigid)."""
-        p, cid = self._p, self._cid
-        out = {n: v for n, v in self.posture.items() if n in self.table.joints}
-        states = p.getJointStates(self._body, self._motor_idx, physicsClientId=cid)
-        out.update({n: float(s[0]) for n, s in zip(self._motor_names, states, strict=True)})
+        states = self._p.getJointStates(self._body, self._motor_idx, physicsClientId=self._cid)
+        out = dict(self._posture_joints)
+        for n, st in zip(self._motor_names, states, strict=True):
+            out[n] = float(st[0])
         return out
 
     def wheel_velocities(self) -> dict[str, float]:
@@ -825,20 +1089,33 @@ class PybulletPlant:
         state = self._p.getLinkState(self._body, self._torso, physicsClientId=self._cid)
         return make_transform(state[4], _quat_matrix(self._p, state[5]))
 
-    def _base_rotation(self) -> np.ndarray:
-        """Rotation of the base (``Tibia``) frame in the world (from the cache)."""
-        return np.array(self._R).reshape(3, 3) @ self._base_rot_local
-
     def _apply_motor_targets(self) -> None:
+        """Send every position motor its target (``_motor_target``, ``_motor_velocity``)."""
         self._p.setJointMotorControlArray(
             self._body,
             self._motor_idx,
             self._p.POSITION_CONTROL,
-            targetPositions=self._motor_target.tolist(),
-            targetVelocities=self._motor_velocity.tolist(),
+            targetPositions=self._motor_target,
+            targetVelocities=self._motor_velocity,
             forces=self._motor_force,
             positionGains=self._motor_gain,
             velocityGains=[1.0] * len(self._motor_idx),
+            physicsClientId=self._cid,
+        )
+
+    def _apply_ik_targets(self, targets: list[float], velocities: list[float]) -> None:
+        """Send the IK joints' motors their targets (the other motors keep their last command; the
+        caller keeps ``_motor_target`` and ``_motor_velocity`` up to date)."""
+        idx, force, gain, vgain = self._ik_motor
+        self._p.setJointMotorControlArray(
+            self._body,
+            idx,
+            self._p.POSITION_CONTROL,
+            targetPositions=targets,
+            targetVelocities=velocities,
+            forces=force,
+            positionGains=gain,
+            velocityGains=vgain,
             physicsClientId=self._cid,
         )
 
@@ -872,101 +1149,136 @@ class PybulletPlant:
         )
 
     def _read_contacts(self) -> None:
-        """Normal forces of the wheels and of the other parts, from the last step's contact points."""
-        p, cid = self._p, self._cid
-        R, pos = self._R, self._pos
-        centres = [
-            (
-                pos[0] + R[0] * x + R[1] * y + R[2] * z,
-                pos[1] + R[3] * x + R[4] * y + R[5] * z,
-                pos[2] + R[6] * x + R[7] * y + R[8] * z,
-            )
-            for x, y, z in self._wheel_centres
-        ]
-        forces = [0.0, 0.0, 0.0]
-        points: list[tuple[float, float, float] | None] = [None, None, None]
-        body_force = 0.0
+        """Normal forces of the wheels and of the other parts, from the last step's contact points (one
+        ``getContactPoints`` query for the body; a base contact belongs to the wheel whose sphere it
+        lies on). Unrolled for the three wheels: this runs at every physics step."""
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self._R
+        px, py, pz = self._pos
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = self._wheel_centres
+        x0, y0, z0 = (
+            px + r00 * a0 + r01 * a1 + r02 * a2,
+            py + r10 * a0 + r11 * a1 + r12 * a2,
+            pz + r20 * a0 + r21 * a1 + r22 * a2,
+        )
+        x1, y1, z1 = (
+            px + r00 * b0 + r01 * b1 + r02 * b2,
+            py + r10 * b0 + r11 * b1 + r12 * b2,
+            pz + r20 * b0 + r21 * b1 + r22 * b2,
+        )
+        x2, y2, z2 = (
+            px + r00 * c0 + r01 * c1 + r02 * c2,
+            py + r10 * c0 + r11 * c1 + r12 * c2,
+            pz + r20 * c0 + r21 * c1 + r22 * c2,
+        )
+        f0 = f1 = f2 = body_force = 0.0
+        q0 = q1 = q2 = None
         touching = False
-        reach2 = (self.geometry.wheel_radius + 0.005) ** 2  # contacts on a wheel sphere's surface
-        for c in p.getContactPoints(bodyA=self._body, bodyB=self._plane, physicsClientId=cid):
-            link, on_a, normal = c[3], c[5], c[9]
-            wheel = -1
-            if link == -1:  # the base: a wheel if the contact is on one of the wheel spheres
-                for k, centre in enumerate(centres):
-                    dx, dy, dz = on_a[0] - centre[0], on_a[1] - centre[1], on_a[2] - centre[2]
-                    if dx * dx + dy * dy + dz * dz <= reach2:
-                        wheel = k
-                        break
-            if wheel >= 0:
-                forces[wheel] += normal
-                points[wheel] = c[6]
-            elif normal > 0.0 or c[8] < -1e-3:  # any other part of the robot on the ground
+        reach2 = self._reach2  # contacts on a wheel sphere's surface
+        for c in self._p.getContactPoints(self._body, self._plane, physicsClientId=self._cid):
+            normal = c[9]
+            if c[3] == -1:  # the base: a wheel if the contact is on one of the wheel spheres
+                ax, ay, az = c[5]
+                dx, dy, dz = ax - x0, ay - y0, az - z0
+                if dx * dx + dy * dy + dz * dz <= reach2:
+                    f0 += normal
+                    q0 = c[6]
+                    continue
+                dx, dy, dz = ax - x1, ay - y1, az - z1
+                if dx * dx + dy * dy + dz * dz <= reach2:
+                    f1 += normal
+                    q1 = c[6]
+                    continue
+                dx, dy, dz = ax - x2, ay - y2, az - z2
+                if dx * dx + dy * dy + dz * dz <= reach2:
+                    f2 += normal
+                    q2 = c[6]
+                    continue
+            if normal > 0.0 or c[8] < -1e-3:  # any other part of the robot on the ground
                 body_force += normal
                 touching = True
-        r = self.geometry.wheel_radius
-        for k, w in enumerate(self._wheels):
-            w.normal_force = forces[k]
-            w.contact_point = (
-                points[k] if points[k] is not None else (centres[k][0], centres[k][1], centres[k][2] - r)
-            )
+        r, th = self._radius, self._th
+        w0, w1, w2 = self._wheels
+        w0.normal_force, w1.normal_force, w2.normal_force = f0, f1, f2
+        w0.contact_point = (x0, y0, z0 - r) if q0 is None else q0
+        w1.contact_point = (x1, y1, z1 - r) if q1 is None else q1
+        w2.contact_point = (x2, y2, z2 - r) if q2 is None else q2
+        self._loaded = (f0 > th) | (f1 > th) << 1 | (f2 > th) << 2  # bit k: wheel k above the threshold
         self._body_force = body_force
         self._touching = touching
 
     def _substep(self) -> None:
-        """One physics step: wheel traction, pushes, ``stepSimulation``, then contacts and events."""
-        p, cid, body, dt, cfg = self._p, self._cid, self._body, self._dt, self.config
+        """One physics step: wheel traction, pushes, ``stepSimulation``, then contacts and events.
+
+        Per step: one base pose, one base velocity and one contact query, the wheels' traction as one
+        force and one torque on the base, one force per active push; plain floats (no numpy)."""
+        p, cid, body, dt = self._p, self._cid, self._body, self._dt
         pos, R, lin, ang = self._pos, self._R, self._lin, self._ang
         # set-point slew limit
-        if cfg.clamp_base_acceleration:
+        v_cmd, v_sp = self._v_cmd, self._v_sp
+        if self._slew:
             dv = self._a_max * dt
-            vx_sp = self._v_sp[0] + min(max(self._v_cmd[0] - self._v_sp[0], -dv), dv)
-            vy_sp = self._v_sp[1] + min(max(self._v_cmd[1] - self._v_sp[1], -dv), dv)
+            ex, ey = v_cmd[0] - v_sp[0], v_cmd[1] - v_sp[1]
+            vx_sp = v_sp[0] + (-dv if ex < -dv else (dv if ex > dv else ex))
+            vy_sp = v_sp[1] + (-dv if ey < -dv else (dv if ey > dv else ey))
+            self._v_sp = (vx_sp, vy_sp)
         else:
-            vx_sp, vy_sp = self._v_cmd[0], self._v_cmd[1]
-        self._v_sp = (vx_sp, vy_sp)
-        bx, by, _ = self._world(self._b_local)
+            vx_sp, vy_sp = self._v_sp = v_cmd
+        r00, r01, r02, r10, r11, r12 = R[:6]
+        p0, p1, p2 = pos
+        bx, by, bz = self._b_local
+        bx, by = p0 + r00 * bx + r01 * by + r02 * bz, p1 + r10 * bx + r11 * by + r12 * bz
         wz = self._yaw_rate_cmd
-        r = self.geometry.wheel_radius
-        cap_motor = cfg.wheel_torque_limit / r
-        s_max = cfg.wheel_velocity_limit * r
-        kp, ki, mu = cfg.wheel_velocity_gain, cfg.wheel_position_gain, cfg.friction
-        th = cfg.contact_threshold
-        world_frame = p.WORLD_FRAME
+        cap_motor, s_max = self._cap_motor, self._s_max
+        kp, ki, mu, th = self._kp, self._ki, self._mu, self._th
+        lin0, lin1 = lin[0], lin[1]
+        ang0, ang1, ang2 = ang
         fallen = self._fallen
+        apply_force, world_frame = p.applyExternalForce, self._world_frame
+        # the wheels' traction forces on the base, summed into one force and one torque about the base's
+        # inertial origin (what PyBullet does with a force at a point: F, (point − origin) × F)
+        fx = fy = tx = ty = tz = 0.0
         for w in self._wheels:
             l0, l1, l2 = w.rolling
-            rx, ry = R[0] * l0 + R[1] * l1 + R[2] * l2, R[3] * l0 + R[4] * l1 + R[5] * l2
+            rx, ry = r00 * l0 + r01 * l1 + r02 * l2, r10 * l0 + r11 * l1 + r12 * l2
             norm = math.hypot(rx, ry)
             rx, ry = rx / norm, ry / norm
-            px, py, pz = w.contact_point
-            relx, rely, relz = px - pos[0], py - pos[1], pz - pos[2]
+            point = w.contact_point
+            cx, cy, cz = point
+            relx, rely, relz = cx - p0, cy - p1, cz - p2
             # velocity of the base's material point at the contact: v + ω × rel
-            vx = lin[0] + ang[1] * relz - ang[2] * rely
-            vy = lin[1] + ang[2] * relx - ang[0] * relz
-            w.speed = rx * vx + ry * vy
-            sp = rx * (vx_sp - wz * (py - by)) + ry * (vy_sp + wz * (px - bx))
-            w.setpoint = min(max(sp, -s_max), s_max)
+            speed = rx * (lin0 + ang1 * relz - ang2 * rely) + ry * (lin1 + ang2 * relx - ang0 * relz)
+            w.speed = speed
+            sp = rx * (vx_sp - wz * (cy - by)) + ry * (vy_sp + wz * (cx - bx))
+            sp = w.setpoint = -s_max if sp < -s_max else (s_max if sp > s_max else sp)
             if fallen or w.normal_force <= th:
                 w.traction = 0.0
                 continue
-            err = w.setpoint - w.speed
+            err = sp - speed
             w.integral += err * dt
-            cap = min(mu * w.normal_force, cap_motor)
+            cap = mu * w.normal_force
+            if cap > cap_motor:
+                cap = cap_motor
             force = kp * err + ki * w.integral
             if force > cap or force < -cap:
                 force = cap if force > 0 else -cap
                 if ki > 0.0:  # back-calculation anti-windup
                     w.integral = (force - kp * err) / ki
             w.traction = force
-            p.applyExternalForce(
-                body, -1, (force * rx, force * ry, 0.0), (px, py, pz), world_frame, physicsClientId=cid
-            )
+            gx, gy = force * rx, force * ry
+            fx, fy = fx + gx, fy + gy
+            tx, ty, tz = tx - relz * gy, ty + relz * gx, tz + relx * gy - rely * gx  # rel × (gx, gy, 0)
+        if fx != 0.0 or fy != 0.0 or tz != 0.0 or tx != 0.0 or ty != 0.0:
+            apply_force(body, -1, (fx, fy, 0.0), pos, world_frame, physicsClientId=cid)
+            p.applyExternalTorque(body, -1, (tx, ty, tz), world_frame, physicsClientId=cid)
         # pushes at the middle of the step, at their point on the torso
         total = (0.0, 0.0, 0.0)
         if self._pushes:
             t_mid = self._t + 0.5 * dt
             torso = None
             for push in self._pushes:
+                u = (t_mid - push.start) / push.duration  # the window test of Push.force_at, first
+                if u < 0.0 or u >= 1.0:
+                    continue
                 fx, fy, fz = push.force_at(t_mid).tolist()
                 if fx == 0.0 and fy == 0.0 and fz == 0.0:
                     continue
@@ -981,20 +1293,60 @@ class PybulletPlant:
                     oy + Rt[3] * x + Rt[4] * y + Rt[5] * z,
                     oz + Rt[6] * x + Rt[7] * y + Rt[8] * z,
                 )
-                p.applyExternalForce(body, self._torso, (fx, fy, fz), point, world_frame, physicsClientId=cid)
+                apply_force(body, self._torso, (fx, fy, fz), point, world_frame, physicsClientId=cid)
         self._push_now = total
         p.stepSimulation(physicsClientId=cid)
         self._n_steps += 1
         self._t = self._n_steps * dt
-        self._refresh()
-        # finite-difference accelerations of the base inertial frame over the step (for the IMU)
-        lin2, ang2 = self._lin, self._ang
-        self._acc = (
-            ((lin2[0] - lin[0]) / dt, (lin2[1] - lin[1]) / dt, (lin2[2] - lin[2]) / dt),
-            ((ang2[0] - ang[0]) / dt, (ang2[1] - ang[1]) / dt, (ang2[2] - ang[2]) / dt),
-        )
+        self._truth_cache = None
+        pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=cid)  # as _refresh
+        self._pos, self._R = pos, p.getMatrixFromQuaternion(quat)
+        self._lin, self._ang = p.getBaseVelocity(body, physicsClientId=cid)
+        self._vel_before = (lin, ang)  # for the IMU's finite-difference accelerations
         self._read_contacts()
-        self._after_substep(ang)
+        if not self._upper_collisions and (self._fallen or self._n_steps % UPPER_COLLISION_CHECK_EVERY == 0):
+            self._gate_upper_collisions()
+        R, (zx, zy, zz) = self._R, self._base_z  # the new pose
+        if self._track_events and (  # else nothing happens: the same wheels down, no fall
+            self._loaded != self._contact_mask
+            or not self._fallen
+            and (self._touching or R[6] * zx + R[7] * zy + R[8] * zz < self._cos_fallen)
+        ):
+            self._after_substep(ang)
+
+    def _set_upper_collisions(self, enabled: bool) -> None:
+        """Collisions of the upper-body links with the ground on or off (see UPPER_COLLISION_HEIGHT)."""
+        for i in self._upper_indices:
+            self._p.setCollisionFilterPair(
+                self._body, self._plane, i, -1, int(enabled), physicsClientId=self._cid
+            )
+        self._upper_collisions = enabled
+
+    def _gate_upper_collisions(self) -> None:
+        """Switch the upper body's ground collisions on once fallen or once a link's bounding box is
+        below UPPER_COLLISION_HEIGHT (they stay on until the next reset)."""
+        if self._upper_collisions:
+            return
+        p, cid, body = self._p, self._cid, self._body
+        if self._fallen or any(
+            p.getAABB(body, i, physicsClientId=cid)[0][2] < UPPER_COLLISION_HEIGHT
+            for i in self._upper_indices
+        ):
+            self._set_upper_collisions(True)
+
+    def _measure_wheel_speeds(self) -> None:
+        """Each wheel's rolling-direction speed of its contact point and its set-point, for the cached
+        state, as the traction loop of :meth:`_substep` measures them (for the sensors at reset)."""
+        R, (p0, p1, p2), (lin0, lin1, _), (ang0, ang1, ang2) = self._R, self._pos, self._lin, self._ang
+        for w in self._wheels:
+            l0, l1, l2 = w.rolling
+            rx, ry = R[0] * l0 + R[1] * l1 + R[2] * l2, R[3] * l0 + R[4] * l1 + R[5] * l2
+            norm = math.hypot(rx, ry)
+            rx, ry = rx / norm, ry / norm
+            relx, rely, relz = (c - o for c, o in zip(w.contact_point, (p0, p1, p2), strict=True))
+            w.speed = rx * (lin0 + ang1 * relz - ang2 * rely) + ry * (lin1 + ang2 * relx - ang0 * relz)
+            sp = rx * self._v_sp[0] + ry * self._v_sp[1]
+            w.setpoint = min(max(sp, -self._s_max), self._s_max)
 
     def _tilt_rate_world(self, axis: str, omega) -> float:
         """ψ̇ about ``axis`` from the world angular velocity ``omega`` and the cached base pose."""
@@ -1012,8 +1364,6 @@ class PybulletPlant:
     def _after_substep(self, omega) -> None:
         """Contact events and the fall check, after a physics step (``omega``: the base angular velocity
         before it, world, rad/s: a touchdown records the tilt rate just before the impact)."""
-        if not self._track_events:
-            return
         down = self._wheels_down()
         prev = self._contact_set
         if len(prev) == 3 and len(down) == 2:
@@ -1027,6 +1377,7 @@ class PybulletPlant:
                 self.last_impact_rate = rate
                 self.events.append(ContactEvent(t=self._t, kind="touchdown", axis=axis, psi_dot=rate))
         self._contact_set = down
+        self._contact_mask = self._loaded
         if not self._fallen:
             cos_tilt = self._world_dir(self._base_z)[2]
             if self._touching or cos_tilt < self._cos_fallen:
@@ -1060,6 +1411,10 @@ class PybulletPlant:
         x, y, z = self._base_axes()
         return AXIS_NAMES[self._leaning_edge_index(x[2], y[2])]
 
+    def _add_sample(self) -> None:
+        self._samples.append(self._sample())
+        self._truth_cache = None
+
     def _sample(self) -> _Sample:
         """Bar positions of the two CoMs, base angular velocity and heading at the current time.
 
@@ -1067,9 +1422,15 @@ class PybulletPlant:
         CoMs are rotated by S⁻¹ about the line through the centres of the two wheels of the edge the
         base leans over (the pivot of sphere wheels), and the heading is that of S⁻¹ · x_b.
         """
-        p, cid, body = self._p, self._cid, self._body
-        bx, by, bz = self._world(self._b_local)
-        states = p.getLinkStates(body, self._upper_indices, physicsClientId=cid)
+        R, (p0, p1, p2) = self._R, self._pos
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+        x, y, z = self._b_local
+        bx, by, bz = (
+            p0 + r00 * x + r01 * y + r02 * z,
+            p1 + r10 * x + r11 * y + r12 * z,
+            p2 + r20 * x + r21 * y + r22 * z,
+        )
+        states = self._p.getLinkStates(self._body, self._upper_indices, physicsClientId=self._cid)
         cx = cy = cz = 0.0
         for m, st in zip(self._upper_masses, states, strict=True):
             q = st[0]
@@ -1084,29 +1445,28 @@ class PybulletPlant:
             kx, ky = kx / sin_t, ky / sin_t
             cos_t = zb[2]
             w1, w2 = self._edge_wheels[self._leaning_edge_index(xb[2], yb[2])]
-            p1, p2 = self._world(self._wheel_centres[w1]), self._world(self._wheel_centres[w2])
-            px, py, pz = 0.5 * (p1[0] + p2[0]), 0.5 * (p1[1] + p2[1]), 0.5 * (p1[2] + p2[2])
-
-            def unrotate(vx: float, vy: float, vz: float) -> tuple[float, float]:
-                # Rodrigues by −θ about (kx, ky, 0): v cosθ − (k × v) sinθ + k (k·v)(1 − cosθ)
-                kv = kx * vx + ky * vy
-                crx, cry = ky * vz, -kx * vz  # (k × v)_x, (k × v)_y
-                return (
-                    vx * cos_t - crx * sin_t + kx * kv * (1.0 - cos_t),
-                    vy * cos_t - cry * sin_t + ky * kv * (1.0 - cos_t),
-                )
-
-            rbx, rby = unrotate(bx - px, by - py, bz - pz)
-            rcx, rcy = unrotate(cx - px, cy - py, cz - pz)
-            b_bar, c_bar = np.array([px + rbx, py + rby]), np.array([px + rcx, py + rcy])
-            hx, hy = unrotate(*xb)
+            (ax, ay, az), (ex, ey, ez) = self._wheel_centres[w1], self._wheel_centres[w2]
+            x, y, z = 0.5 * (ax + ex), 0.5 * (ay + ey), 0.5 * (az + ez)  # the pivot: the centres' middle
+            px, py, pz = (
+                p0 + r00 * x + r01 * y + r02 * z,
+                p1 + r10 * x + r11 * y + r12 * z,
+                p2 + r20 * x + r21 * y + r22 * z,
+            )
+            # Rodrigues by −θ about (kx, ky, 0): v cosθ − (k × v) sinθ + k (k·v)(1 − cosθ), (x, y) only
+            vc = 1.0 - cos_t
+            out = []
+            for vx, vy, vz in ((bx - px, by - py, bz - pz), (cx - px, cy - py, cz - pz), xb):
+                kv = (kx * vx + ky * vy) * vc
+                out.append((vx * cos_t - ky * vz * sin_t + kx * kv, vy * cos_t + kx * vz * sin_t + ky * kv))
+            (rbx, rby), (rcx, rcy), (hx, hy) = out
+            b_bar, c_bar = (px + rbx, py + rby), (px + rcx, py + rcy)
         else:
-            b_bar, c_bar = np.array([bx, by]), np.array([cx, cy])
+            b_bar, c_bar = (bx, by), (cx, cy)
         yaw = math.atan2(hy, hx)
         if self._samples:
             prev = self._samples[-1].yaw
             yaw = prev + (yaw - prev + math.pi) % (2 * math.pi) - math.pi
-        return _Sample(t=self._t, b=b_bar, c=c_bar, omega=np.array(self._ang), yaw=yaw)
+        return _Sample(t=self._t, b=b_bar, c=c_bar, omega=self._ang, yaw=yaw)
 
     def _update_estimator(self) -> None:
         self._estimate = self.estimator.update(
