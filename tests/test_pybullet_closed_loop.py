@@ -54,7 +54,9 @@ def test_baseline_falls_where_the_supervisor_recovers_on_pybullet():
     assert s["fell"]
 
 
-@pytest.mark.parametrize("name,axis", [("side_push", "left"), ("driving_push", "front"), ("front_push", "right")])
+@pytest.mark.parametrize(
+    "name,axis", [("side_push", "left"), ("driving_push", "front"), ("front_push", "right")]
+)
 def test_side_front_and_driving_pushes_recover_about_their_edge(paper_mpcs, name, axis):
     r = _run(name, paper_mpcs)
     s = r.summary
