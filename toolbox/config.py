@@ -358,10 +358,12 @@ def _format_validation_error(source: str, err: ValidationError) -> str:
     return f"{source}: {field}{msg}{got}{more}"
 
 
-def _read_yaml(path: str | Path) -> dict[str, Any]:
+def read_yaml(path: str | Path, what: str = "config file") -> dict[str, Any]:
+    """A YAML mapping from ``path``; :class:`ConfigError` in one line if the file is missing, is not
+    YAML, or is not a mapping (``what`` names the file in the message)."""
     p = Path(path)
     if not p.is_file():
-        raise ConfigError(f"{p}: config file not found")
+        raise ConfigError(f"{p}: {what} not found")
     try:
         data = yaml.safe_load(p.read_text())
     except yaml.YAMLError as exc:
@@ -391,9 +393,9 @@ def parse_controller(data: dict[str, Any], source: str = "controller config") ->
 
 def load_robot(path: str | Path) -> RobotConfig:
     """Load and validate ``configs/robots/*.yaml``."""
-    return parse_robot(_read_yaml(path), str(path))
+    return parse_robot(read_yaml(path), str(path))
 
 
 def load_controller(path: str | Path) -> ControllerConfig:
     """Load and validate ``configs/controllers/*.yaml``."""
-    return parse_controller(_read_yaml(path), str(path))
+    return parse_controller(read_yaml(path), str(path))

@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from .exceptions import ConfigError
 
@@ -497,16 +496,10 @@ def parse_link_table(data: Any, source: str = "link table", path: Path | None = 
 
 def load_link_table(path: str | Path = DEFAULT_LINKS_PATH) -> LinkTable:
     """Load and validate a link table YAML (default: the shipped ``configs/robots/pepper_links.yaml``)."""
+    from .config import read_yaml
+
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"{p}: link table not found")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{p}: not valid YAML{where}") from None
-    return parse_link_table(data, str(p), p)
+    return parse_link_table(read_yaml(p, "link table"), str(p), p)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -32,9 +32,9 @@ from .config import (
     ControllerConfig,
     RobotConfig,
     _format_validation_error,
-    _read_yaml,
     load_robot,
     parse_controller,
+    read_yaml,
 )
 from .exceptions import ConfigError
 
@@ -136,7 +136,7 @@ def parse_scenario(data: dict[str, Any], path: Path) -> Scenario:
         if not p.is_file():
             raise ConfigError(f"{source}: field '{field}': config file not found: {p}")
     robot_config = load_robot(robot_path)
-    ctrl_data = deep_merge(_read_yaml(ctrl_path), spec.controller_overrides)
+    ctrl_data = deep_merge(read_yaml(ctrl_path), spec.controller_overrides)
     where = f"{ctrl_path} with the overrides of {source}" if spec.controller_overrides else str(ctrl_path)
     controller_config = parse_controller(ctrl_data, where)
     return Scenario(spec, path, robot_config, controller_config, data)
@@ -145,4 +145,4 @@ def parse_scenario(data: dict[str, Any], path: Path) -> Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Load and validate ``path``; raises :class:`~toolbox.exceptions.ConfigError` with one line."""
     p = Path(path)
-    return parse_scenario(_read_yaml(p), p)
+    return parse_scenario(read_yaml(p), p)
