@@ -56,3 +56,37 @@ def test_report_files_are_written(medium_result, tmp_path):
     assert "| linear |" in md and "| exact |" in md and "What the numbers say" in md
     html = paths["html"].read_text()
     assert html.count("data:image/png;base64,") == 2 and "<table>" in html
+
+
+def test_compare_on_a_campaign_with_variants_writes_one_report_with_both_loops(tmp_path):
+    import yaml
+
+    from toolbox.compare import run_comparison
+
+    from .conftest import ROOT
+
+    data = {
+        "name": "cmp",
+        "robot": str(ROOT / "configs/robots/pepper.yaml"),
+        "controller": str(ROOT / "configs/controllers/paper.yaml"),
+        "backend": "reduced",
+        "duration": 1.5,
+        "pushes": [
+            {"force": [100.0, 0.0, 0.0], "height": 0.9, "start": 0.2, "duration": 0.2, "profile": "half_sine"}
+        ],
+        "campaign": {
+            "report": "comparison",
+            "grid": {"pushes.0.duration": [0.2]},
+            "variants": {
+                "full": {},
+                "baseline": {"controller_overrides": {"supervisor": {"enabled": False}}},
+            },
+        },
+    }
+    path = tmp_path / "cmp.yaml"
+    path.write_text(yaml.safe_dump(data))
+    paths = run_comparison(load_scenario(path), backend="reduced", out=tmp_path / "out", progress=False)
+    md = paths["report"].read_text()
+    assert "| linear |" in md and "## Closed loop" in md
+    assert "| full | 1 | 1 (100 %)" in md and "| baseline | 1 | 0 (0 %)" in md  # 100 N: recovered vs fell
+    assert paths["html"].read_text().count("data:image/png;base64,") == 3

@@ -189,7 +189,8 @@ def _hash(run: RunSpec, scenario: dict[str, Any], backend: str) -> str:
 _MPC_CACHE: dict[str, Any] = {}  # per worker process: MPCs condensed once per configuration
 
 
-def _mpcs_for(scenario, backend_mpc: str | None = None):
+def mpcs_for(scenario, backend_mpc: str | None = None):
+    """The MPCs of a scenario's robot and controller config, condensed once per process and config."""
     from .controller import build_mpcs
     from .robot import Robot
 
@@ -233,7 +234,7 @@ def calibrate_force(data: dict[str, Any], path: Path, cal: CalibrateSpec, backen
     def measure(force: float) -> float:
         """ψ̇_d with this force; a robot that falls before the push ends counts as too strong (+inf)."""
         sc = parse_scenario(_with_force(data, cal.push, force, short), path)
-        s = run_scenario(sc, backend=backend, mpcs=_mpcs_for(sc)).summary
+        s = run_scenario(sc, backend=backend, mpcs=mpcs_for(sc)).summary
         return math.inf if s["fell"] else float(s["psi_dot_d"])
 
     lo, hi = cal.force_min, cal.force_max
@@ -273,7 +274,7 @@ def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
         calibration = calibrate_force(data, path, run.calibrate, backend)
         data = _with_force(data, run.calibrate.push, calibration["force"], None)
     scenario = parse_scenario(data, path)
-    result = run_scenario(scenario, backend=backend, mpcs=_mpcs_for(scenario))
+    result = run_scenario(scenario, backend=backend, mpcs=mpcs_for(scenario))
     result.summary["run"] = run.name
     result.summary["spec_hash"] = payload["hash"]
     result.summary["calibration"] = calibration

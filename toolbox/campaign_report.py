@@ -30,8 +30,9 @@ def _fmt(v: Any, digits: int = 2) -> str:
 
 
 def _impact(s: dict[str, Any]) -> float | None:
+    """|ψ̇| at the impact of a recovered run (a fallen robot's touchdowns are not landings)."""
     v = s.get("psi_dot_impact")
-    return None if v is None else abs(v)
+    return None if v is None or s.get("fell") else abs(v)
 
 
 def _force(s: dict[str, Any]) -> float | None:

@@ -524,16 +524,41 @@ def run_comparison(
         from tqdm import tqdm
 
         iterator = tqdm(items, desc="compare", unit="run")
-    mpcs = None
-    for name, sc in iterator:
-        if mpcs is None:
-            from .controller import build_mpcs
+    from .campaign import mpcs_for
 
-            mpcs = build_mpcs(Robot(sc.robot_config), sc.controller_config)
-        log = run_scenario(sc, backend=backend, mpcs=mpcs, fine_substeps=fine_substeps).fine_log
+    for name, sc in iterator:
+        # MPCs condensed once per configuration (campaign variants have different controller configs)
+        log = run_scenario(sc, backend=backend, mpcs=mpcs_for(sc), fine_substeps=fine_substeps).fine_log
         pushes = [Push(tuple(p.force), p.height, p.start, p.duration, p.profile) for p in sc.spec.pushes]
         runs[name] = (log, pushes)
     robot = Robot(scenario.robot_config)
     result = compare_logs(robot, runs, horizon)
     out = out or Path("reports") / scenario.name / "compare"
-    return write_comparison(result, out, scenario.name, backend)
+    paths = write_comparison(result, out, scenario.name, backend)
+    campaign = scenario.spec.campaign
+    if campaign is not None and campaign.variants:
+        paths.update(_append_closed_loop(scenario, backend, out, progress))
+    return paths
+
+
+def _append_closed_loop(scenario, backend: str, out: Path, progress: bool) -> dict[str, Path]:
+    """Run the campaign's controller variants (resumable) and add the closed-loop comparison — a table
+    per controller and the recovery maps — to the same report (Markdown and HTML)."""
+    from .campaign import run_campaign
+    from .campaign_report import comparison_report
+
+    summaries = run_campaign(
+        scenario.data, scenario.path, scenario.spec.campaign, out / "closed_loop", backend, progress=progress
+    )
+    md_closed, png = comparison_report(summaries, scenario.data)
+    atomic.write_bytes(out / "recovery_maps.png", png)
+    body = md_closed.split("\n", 1)[1]  # drop its title: it becomes a section of the report
+    md = (out / "report.md").read_text() + "\n## Closed loop: the same pushes with each controller\n" + body
+    md += "\n![recovery maps](recovery_maps.png)\n"
+    figs = {
+        name: (out / name).read_bytes()
+        for name in ("prediction_error.png", "impact_estimators.png", "recovery_maps.png")
+    }
+    atomic.write_text(out / "report.md", md)
+    atomic.write_text(out / "report.html", _html(md, figs))
+    return {"closed_loop": out / "closed_loop" / "results.json"}
