@@ -6,4 +6,4 @@ controller: ../configs/controllers/paper.yaml
 backend: pybullet
 duration: 3.0
 pushes:
-  - {force: [100.0, 0.0, 0.0], height: 0.9, start: 0.2, duration: 0.6, profile: ramp}
+  - {force: [120.0, 0.0, 0.0], height: 0.9, start: 0.2, duration: 0.6, profile: ramp}

@@ -758,7 +758,7 @@ class LumpedChain:
         for name in self.free_joints:
             if name not in table.joints or not table.joints[name].movable:
                 raise ValueError(f"free joint {name!r} is not a movable joint of the table")
-        wanted = set(links)
+        wanted = list(dict.fromkeys(links))  # deterministic order: sums must not depend on the hash seed
         q = _posture_values(table, posture)
         walk = tree_walk(table, root)
         root = table.mobile_base.root if root is None else root
