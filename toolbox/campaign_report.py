@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 from typing import Any
 
 import matplotlib
@@ -10,6 +9,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from .plots import figure_png  # noqa: E402
 
 METRICS = (
     ("l_r", "l_r [m]"),
@@ -130,10 +131,7 @@ def fig8_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> tu
 
 
 def _png(fig) -> bytes:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    return figure_png(fig, dpi=110)
 
 
 def _variant(s: dict[str, Any]) -> str:

@@ -22,7 +22,6 @@ embedded) and the PNG figures.
 from __future__ import annotations
 
 import base64
-import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -353,12 +352,9 @@ def _figures(result: dict[str, Any]) -> dict[str, bytes]:
 
 
 def _png(fig) -> bytes:
-    import matplotlib.pyplot as plt
+    from .plots import figure_png
 
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
-    return buf.getvalue()
+    return figure_png(fig, dpi=100)
 
 
 def _fmt(v) -> str:

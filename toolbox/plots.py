@@ -33,6 +33,14 @@ def _bands(ax, t: np.ndarray, state: np.ndarray) -> None:
             k0 = k
 
 
+def figure_png(fig, dpi: int = 110) -> bytes:
+    """A matplotlib figure as PNG bytes (the figure is closed)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    plt.close(fig)
+    return buf.getvalue()
+
+
 def plot_run(log: dict[str, np.ndarray], summary: dict[str, Any], scenario) -> bytes:
     """The figure of one run as PNG bytes."""
     t = log["t"]
@@ -78,7 +86,4 @@ def plot_run(log: dict[str, np.ndarray], summary: dict[str, Any], scenario) -> b
     fig.suptitle(
         f"{spec.name} ({summary['backend']}): {outcome}, " + rf"$\psi_{{max}}$ = {summary['psi_max']:.3f} rad"
     )
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    return figure_png(fig, dpi=110)

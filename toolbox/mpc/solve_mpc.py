@@ -15,7 +15,7 @@ import numpy as np
 
 from ..config import AXIS_NAMES, ControllerConfig
 from ..robot import Robot
-from ..solvers.base import QpBackend, QpResult, checked, max_violation
+from ..solvers.base import QpBackend, checked, max_violation
 from ..solvers.casadi_conic import CasadiConicBackend
 from ..solvers.clarabel_backend import ClarabelBackend
 from .landing import landing_definition
@@ -123,10 +123,6 @@ class Mpc:
         return max_violation(
             x, A.full(), lba.full().ravel(), uba.full().ravel(), lbx.full().ravel(), ubx.full().ravel()
         )
-
-    def solve_parameters(self, p: np.ndarray, soft: bool = False) -> QpResult:
-        """Low-level: one backend solve of the hard (or soft) QP for a packed parameter vector."""
-        return checked((self._soft if soft else self._hard).solve(p), self._tol)
 
 
 def _unstack(traj: np.ndarray, slices: dict) -> dict[str, np.ndarray]:
