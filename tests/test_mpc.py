@@ -6,11 +6,15 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 
+from toolbox.config import parse_controller
 from toolbox.models import tilt_relation_coefficients
 from toolbox.mpc.sampling import random_state
 from toolbox.mpc.solve_mpc import build_mpc
 from toolbox.mpc.state import MpcState, References
+
+from .conftest import CONTROLLER_YAML
 
 
 def _forward_simulate_tilt(co, T, b0, c0, psi0, jb, jc):
@@ -74,11 +78,34 @@ def test_falling_robot_moves_its_base_toward_the_tilt_axis(robot, controller, ro
     assert abs(vel).max() <= robot_config.limits.base_velocity + 1e-9
 
 
-def test_landing_state_slows_the_base_backward(robot, controller):
-    """tilt_qp_notes item 5: from ψ = 0.05, ψ̇ = 0.4 (falls back by itself) the optimum moves backward."""
+def _paper_reach_controller():
+    """The shipped controller with the paper's symmetric reach (26) in the tilt MPC."""
+    data = yaml.safe_load(CONTROLLER_YAML.read_text())
+    data["tilt"]["upper_body_reach_toward_tilt"] = None
+    return parse_controller(data)
+
+
+def test_landing_state_slows_the_base_backward(robot):
+    """tilt_qp_notes item 5 (the paper's QP, symmetric reach): from ψ = 0.05, ψ̇ = 0.4 (falls back by
+    itself) the optimum moves backward."""
     state = MpcState(b=np.zeros((2, 3)), c=np.zeros((2, 3)), psi=[0.05, 0.4, 0.0])
-    plan = build_mpc(robot, controller, "tilt", "front").solve(state)
+    plan = build_mpc(robot, _paper_reach_controller(), "tilt", "front").solve(state)
     assert plan.fallback == "none" and plan.trajectories["b_vel"][:3].max() < 0.0
+
+
+@pytest.mark.parametrize("axis", ["front", "left"])
+def test_tilt_upper_body_does_not_lean_towards_the_pivot(robot, controller, axis):
+    """``tilt.upper_body_reach_toward_tilt: 0``: on a falling state the paper's QP leans the upper body
+    towards the tilt by most of the reach; the shipped one keeps c̄ − b̄ ≤ 0 and moves the base forward."""
+    state = MpcState(b=np.zeros((2, 3)), c=np.zeros((2, 3)), psi=[0.05, 1.0, 0.0])
+    k_n = robot.reach_along(robot.axis(axis).normal)
+    paper = build_mpc(robot, _paper_reach_controller(), "tilt", axis).solve(state)
+    shipped = build_mpc(robot, controller, "tilt", axis).solve(state)
+    assert paper.fallback == "none" and shipped.fallback == "none"
+    lean = lambda plan: plan.trajectories["c_pos"] - plan.trajectories["b_pos"]  # noqa: E731
+    assert lean(paper).max() > 0.5 * k_n
+    assert lean(shipped).max() <= 1e-9 and lean(shipped).min() >= -k_n - 1e-9
+    assert shipped.trajectories["b_vel"][:3].min() > 0.0
 
 
 def test_no_tilt_cop_stays_in_the_shrunk_support_triangle(robot, controller, robot_config):
@@ -124,6 +151,7 @@ def test_no_tilt_tracks_the_velocity_reference(robot, controller):
 
 @pytest.mark.parametrize("axis", ["front", "left", "right"])
 def test_landing_keeps_motion_parallel_to_the_tilt_direction(robot, controller, axis):
+    """No acceleration along the tilt axis at any sample; the velocity along it is then constant."""
     mpc = build_mpc(robot, controller, "landing", axis)
     rng = np.random.default_rng(9)
     solved = 0
@@ -134,10 +162,30 @@ def test_landing_keeps_motion_parallel_to_the_tilt_direction(robot, controller, 
             continue
         solved += 1
         th = state.yaw + robot.axis(axis).normal_angle
-        for key in ("b_vel", "c_vel"):
-            v = plan.trajectories[key]
-            assert np.abs(-math.sin(th) * v[:, 0] + math.cos(th) * v[:, 1]).max() < 1e-7
+        for key in ("b", "c"):
+            a = plan.trajectories[f"{key}_acc"]
+            v = plan.trajectories[f"{key}_vel"]
+            assert np.abs(-math.sin(th) * a[:, 0] + math.cos(th) * a[:, 1]).max() < 1e-7
+            along = -math.sin(th) * v[:, 0] + math.cos(th) * v[:, 1]
+            assert np.ptp(along) < 1e-7
     assert solved >= 5
+
+
+@pytest.mark.parametrize("axis", ["front", "left"])
+def test_landing_is_feasible_with_a_velocity_along_the_tilt_axis(robot, controller, axis):
+    """A landing that starts with 0.3 m/s along the axis (the heading drifted on two wheels) is solved as
+    posed: removing it within one sample would need more than the acceleration limit."""
+    mpc = build_mpc(robot, controller, "landing", axis)
+    th = robot.axis(axis).normal_angle
+    along = np.array([-math.sin(th), math.cos(th)])
+    normal = np.array([math.cos(th), math.sin(th)])
+    v = 1.0 * normal + 0.3 * along  # m/s
+    b = np.column_stack([[0.0, 0.0], v, -1.0 * normal])
+    plan = mpc.solve(MpcState(b=b, c=b.copy()), References())
+    assert plan.fallback == "none" and plan.status == "optimal"
+    v_along = plan.trajectories["b_vel"] @ along
+    # the velocity along the axis after sample 1: v0 + a0·T/2 + j·T²/2 with a0 + j·T = 0, a0·along = 0
+    assert np.allclose(v_along, 0.3, atol=1e-9)
 
 
 def test_mpc_rejects_unknown_mode_and_missing_axis(robot, controller):

@@ -301,8 +301,11 @@ def test_exact_hessian_converges_to_the_same_solution_more_slowly(robot, nonline
     """The regularised exact Hessian converges linearly here (the regularisation CasADi adds to keep
     the QPs convex is large), Gauss–Newton in 4 iterations."""
     p = pack_parameters(tilt_state(np.zeros(3), np.zeros(3), [0.1, 0.6, -1.0]))
-    exact = NonlinearTiltMpc(robot, controller_with({"nonlinear": {"hessian": "exact"}}), AXIS)
-    gn = nonlinear.run_sqp(p, 8)
+    # the paper's symmetric reach: the shipped bound at 0 towards the tilt is active here, and the
+    # exact Hessian's convergence is about the curvature, not about an active set
+    paper_reach = {"upper_body_reach_toward_tilt": None}
+    exact = NonlinearTiltMpc(robot, controller_with({**paper_reach, "nonlinear": {"hessian": "exact"}}), AXIS)
+    gn = NonlinearTiltMpc(robot, controller_with(paper_reach), AXIS).run_sqp(p, 8)
     assert gn.accepted and gn.stats.return_status == "Solve_Succeeded" and gn.stats.iterations <= 5
     dist = []
     for k in (4, 12, 30):
@@ -317,8 +320,11 @@ def test_real_time_iteration_approaches_the_converged_solution_in_closed_loop(ro
     """A closed loop on the exact model (solve_ivp), the RTI MPC starting from a single cold iteration:
     its first jerks approach those of a fully converged SQP on the same states within a few steps."""
     P, d, dt = robot.params, robot.axis(AXIS).d, controller.resolve_period
-    rti = NonlinearTiltMpc(robot, controller_with({"nonlinear": {"cold_start_iterations": 1}}), AXIS)
-    conv = NonlinearTiltMpc(robot, controller, AXIS, sqp_iterations=30)
+    paper_reach = {"upper_body_reach_toward_tilt": None}  # unconstrained reach: a smooth RTI contraction
+    rti = NonlinearTiltMpc(
+        robot, controller_with({**paper_reach, "nonlinear": {"cold_start_iterations": 1}}), AXIS
+    )
+    conv = NonlinearTiltMpc(robot, controller_with(paper_reach), AXIS, sqp_iterations=30)
     b, c, z = np.zeros(3), np.zeros(3), np.array([0.05, 1.0])
     gaps, residuals = [], []
     for _ in range(12):

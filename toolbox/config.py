@@ -233,6 +233,16 @@ class TiltSection(_Strict):
         )
 
     weights: TiltWeights
+    upper_body_reach_toward_tilt: NonNegativeFloat | None = Field(
+        default=0.0,
+        description="Largest c̄ − b̄ towards the tilt direction in the tilt MPC's reach constraint (26), m; "
+        "the reach away from it stays the robot's. 0 (default): the upper body may lean back, not "
+        "towards the pivot; null: the robot's symmetric reach, as in the paper. With the robot's reach "
+        "the MPC spends the reach on a forward upper-body acceleration (its quickest effect on ψ̈) and "
+        "ends leaning 0.1 m towards the pivot, which moves the CoM 4 cm forward and halves the tilt at "
+        "which gravity stops restoring; at the base velocity limit the robot then falls (Fig. 8 "
+        "campaign, reduced backend: 7 of 9 rows recovered with null, 9 of 9 with 0).",
+    )
     model: Literal["linear", "nonlinear"] = Field(
         default="linear",
         description="'linear': the paper's tilt MPC, linearised rotation (4) and relation (7), a QP; "

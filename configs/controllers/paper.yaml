@@ -14,6 +14,8 @@ tilt:                         # objective (22)-(24): w1, w2, w3 (not published i
     tilt_angle: 100.0         # at the speed limit in the Fig. 8 medium rows; 100 lands in 0.4-0.7 s)
     tilt_rate: 10.0
     jerk: 1.0e-3
+  upper_body_reach_toward_tilt: 0.0  # m: the upper body may lean back, not towards the pivot (the
+                                     # robot's 0.10 m lost Fig. 8's strong rows at the speed limit)
 landing:                      # section V-A: tracking weights at zero
   weights:
     cop_centring: 10.0

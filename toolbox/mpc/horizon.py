@@ -49,3 +49,16 @@ def rotate_from_frame(angle, u, v):
     """World components of the vector (u, v) given in a frame rotated by ``angle``."""
     c, s = ca.cos(angle), ca.sin(angle)
     return c * u - s * v, s * u + c * v
+
+
+def tilt_reach_bounds(robot, ctrl, axis: str) -> tuple[float, float]:
+    """Bounds of ``c̄ − b̄`` along the tilt direction in the tilt MPCs' reach constraint (26), m.
+
+    Away from the tilt direction: the robot's reach box along it; towards it: the smaller of that and
+    ``ctrl.tilt.upper_body_reach_toward_tilt`` (``None``: the robot's reach, symmetric as in the paper).
+    Shared by the linear (:mod:`toolbox.mpc.tilt`) and the nonlinear (:mod:`toolbox.mpc.tilt_nonlinear`)
+    tilt MPCs.
+    """
+    k_n = robot.reach_along(robot.axis(axis).normal)
+    toward = ctrl.tilt.upper_body_reach_toward_tilt
+    return -k_n, k_n if toward is None else min(k_n, float(toward))

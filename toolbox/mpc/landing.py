@@ -2,7 +2,14 @@
 motion of the base and of the upper body kept parallel to the tilt direction.
 
 With θ the world angle of the tilt direction (the outward normal of the tilt axis, rotated by the
-base yaw), at every sample ``−sin θ · Ḃx_k + cos θ · Ḃy_k = 0`` and the same for Ċ (hard equalities).
+base yaw), at every sample ``−sin θ · B̈x_k + cos θ · B̈y_k = 0`` and the same for C̈ (hard
+equalities): no acceleration along the tilt axis, so the velocity along it stays what it was when the
+landing began (the tilt controller brings it towards zero). The constraint is on the acceleration, not
+on the velocity: a velocity along the axis at the start of the landing (the heading drifts while the
+robot rolls on two wheels) cannot be removed within one sample at the acceleration limit, and an
+equality on the velocity made the landing QP infeasible — hard and soft — in such states (measured on
+PyBullet in the Fig. 8 strong rows: the zero-jerk fallback then held the last deceleration for a
+second, which tilted the robot again).
 """
 
 from __future__ import annotations
@@ -25,8 +32,8 @@ def landing_definition(robot: Robot, ctrl: ControllerConfig, axis: str) -> QpDef
         s, c = ca.sin(theta), ca.cos(theta)
         zero = ca.SX.zeros(ctrl.horizon)
         return [
-            ConstraintGroup("base_parallel", -s * bx.vel + c * by.vel, zero, zero),
-            ConstraintGroup("upper_body_parallel", -s * cx.vel + c * cy.vel, zero, zero),
+            ConstraintGroup("base_parallel", -s * bx.acc + c * by.acc, zero, zero),
+            ConstraintGroup("upper_body_parallel", -s * cx.acc + c * cy.acc, zero, zero),
         ]
 
     return three_wheel_definition(

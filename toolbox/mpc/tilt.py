@@ -6,7 +6,8 @@ tilts about. Decision variables ``[B⃛x; C⃛x]`` (2N jerks along the tilt dire
 along the axis is held still (the controller commands zero velocity along it).
 
 Objective ``w₁ O₁ + w₂ O₂ + w₃ O₃`` of (22)–(24). Constraints: (25) base velocity and acceleration
-along x (hard), (26) upper-body reach along x (soft), (27) Ψ ≥ 0 (soft).
+along x (hard), (26) upper-body reach along x (soft; towards the tilt direction at most
+``tilt.upper_body_reach_toward_tilt``, see :func:`~toolbox.mpc.horizon.tilt_reach_bounds`), (27) Ψ ≥ 0 (soft).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import casadi as ca
 from ..config import ControllerConfig
 from ..prediction import prediction_matrices, tilt_prediction
 from ..robot import Robot
-from .horizon import AxisMotion, rotate_to_frame
+from .horizon import AxisMotion, rotate_to_frame, tilt_reach_bounds
 from .qp import ConstraintGroup, QpDefinition
 from .state import parameter_symbols
 
@@ -55,11 +56,11 @@ def tilt_definition(robot: Robot, ctrl: ControllerConfig, axis: str) -> QpDefini
         w.tilt_angle * ca.sumsqr(Psi) + w.tilt_rate * ca.sumsqr(Psi_dot) + w.jerk * ca.sumsqr(x)
     )
     vmax, amax = robot.limits.base_velocity, robot.limits.base_acceleration
-    k_n = robot.reach_along(geom.normal)
+    reach_lo, reach_hi = tilt_reach_bounds(robot, ctrl, axis)
     constraints = [
         ConstraintGroup("base_velocity", b.vel, -vmax, vmax),
         ConstraintGroup("base_acceleration", b.acc, -amax, amax),
-        ConstraintGroup("reach", c.pos - b.pos, -k_n, k_n, soft=True),
+        ConstraintGroup("reach", c.pos - b.pos, reach_lo, reach_hi, soft=True),
         ConstraintGroup("psi_nonnegative", Psi, 0.0, None, soft=True),
     ]
     lbx = ubx = None

@@ -82,7 +82,7 @@ from ..models import tilt_dynamics_along_direction
 from ..prediction import check_sampling_period, prediction_matrices
 from ..robot import Robot
 from ..solvers.casadi_conic import _silenced_c_output, conic_options
-from .horizon import AxisMotion, rotate_to_frame
+from .horizon import AxisMotion, rotate_to_frame, tilt_reach_bounds
 from .plan import Plan
 from .state import MpcState, References, pack_parameters, parameter_symbols
 
@@ -248,14 +248,13 @@ def _nlp(
     robot: Robot, ctrl: ControllerConfig, axis: str, hz: _Horizon, step: ca.Function, soft: bool
 ) -> _Nlp:
     N = ctrl.horizon
-    geom = robot.axis(axis)
     w = ctrl.tilt.weights
     psi, psi_dot = ca.SX.sym("psi", N), ca.SX.sym("psi_dot", N)
     jerks = ca.vertcat(hz.jb, hz.jc)
     parts = [jerks, psi, psi_dot]
     inf = np.inf
     vmax, amax = robot.limits.base_velocity, robot.limits.base_acceleration
-    k_n = robot.reach_along(geom.normal)
+    reach_lo, reach_hi = tilt_reach_bounds(robot, ctrl, axis)
     reach = hz.c.pos - hz.b.pos
     linear_rows: list[tuple[str, ca.SX, float, float]] = [
         ("base_velocity", hz.b.vel, -vmax, vmax),
@@ -268,14 +267,14 @@ def _nlp(
     diag = [np.full(2 * N, w.jerk), np.full(N, w.tilt_angle), np.full(N, w.tilt_rate)]
     linear_cost = [np.zeros(4 * N)]
     if not soft:
-        linear_rows.append(("reach", reach, -k_n, k_n))
+        linear_rows.append(("reach", reach, reach_lo, reach_hi))
     else:
         # slacks on (26) and (27) as in the soft variant of the linear MPC: lb − s ≤ e ≤ ub + s, s ≥ 0
         s_reach, s_psi = ca.SX.sym("slack_reach", N), ca.SX.sym("slack_psi", N)
         parts += [s_reach, s_psi]
         linear_rows += [
-            ("reach_lb", reach + s_reach, -k_n, inf),
-            ("reach_ub", reach - s_reach, -inf, k_n),
+            ("reach_lb", reach + s_reach, reach_lo, inf),
+            ("reach_ub", reach - s_reach, -inf, reach_hi),
             ("psi_nonnegative", psi + s_psi, 0.0, inf),
         ]
         lbx[1] = np.full(N, -inf)
@@ -651,12 +650,13 @@ class NonlinearTiltMpc:
             slices[name] = slice(k, k + N)
             k += N
         vmax, amax = self.robot.limits.base_velocity, self.robot.limits.base_acceleration
-        k_n = self.robot.reach_along(self.robot.axis(self.axis).normal)
+        reach_lo, reach_hi = tilt_reach_bounds(self.robot, self.ctrl, self.axis)
         reach = hz.c.pos - hz.b.pos
         terms = [
             ca.fabs(hz.b.vel) - vmax,
             ca.fabs(hz.b.acc) - amax,
-            ca.fabs(reach) - k_n,
+            reach - reach_hi,
+            reach_lo - reach,
             -outs["psi"],
         ]
         jmax = self.robot.limits.base_jerk

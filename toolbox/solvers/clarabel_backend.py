@@ -27,6 +27,11 @@ class ClarabelBackend:
 
     name = "clarabel"
 
+    _polish_steps = 100
+    """Most active-set corrections of one polish (one row added or rows dropped per step; the loop stops
+    at the first verified point). The tilt QP with the reach bound at 0 towards the tilt (``tilt.
+    upper_body_reach_toward_tilt``) needed 31–40 on one of 200 random states; 10 used to be enough."""
+
     def __init__(self, qp: CondensedQp, cfg: SolverConfig, polish: bool = True):
         self.qp = qp
         self.cfg = cfg
@@ -140,7 +145,7 @@ class ClarabelBackend:
 
         The initial active set is the rows whose dual exceeds their slack (``z_i > s_i``: at an
         interior-point solution one of the two tends to zero for every row, whatever the scaling).
-        A few primal-dual active-set corrections follow (drop rows with a multiplier of the wrong
+        At most :attr:`_polish_steps` primal-dual active-set corrections follow (drop rows with a multiplier of the wrong
         sign, add the most violated row), since an interior point stopped at its tolerance may still
         hesitate on weakly active rows. The result is kept only if it is feasible with multipliers of
         the right sign (returned with True: a verified KKT point, hence the exact optimum of this
@@ -159,7 +164,7 @@ class ClarabelBackend:
         C_eq, d_eq = A[eq_rows], uba[eq_rows]
         active = z[self._n_eq :] > s[self._n_eq :]
         feas_tol = self.cfg.primal_tolerance * 10
-        for _ in range(10):
+        for _ in range(self._polish_steps):
             C = np.vstack([C_eq, S_rows[active]])
             m = C.shape[0]
             K = np.block([[self.qp.H, C.T], [C, np.zeros((m, m))]])
