@@ -186,3 +186,39 @@ def test_variants_run_every_grid_point_once_per_controller(tmp_path):
     }
     md = (out / "report.md").read_text()
     assert "| full | 1 |" in md and "| baseline | 1 |" in md
+
+
+def _fig8_summary(run: str, recovered: bool, b_dot_max: float) -> dict:
+    return {
+        "run": run,
+        "t_d": 0.7,
+        "psi_dot_d": 0.61,
+        "recovered": recovered,
+        "fell": not recovered,
+        "l_r": 1.8,
+        "b_dot_max": b_dot_max,
+        "psi_max": 0.3 if recovered else 1.79,
+        "psi_dot_impact": -0.4 if recovered else None,
+        "psi_dot_impact_limit": 0.8,
+        "base_velocity_limit": 2.0,
+        "push_force": [[54.8, 0.0, 0.0]],
+        "calibration": {"force": 54.8, "achieved": 0.61, "trials": 5, "converged": True},
+        "paper": {"psi_dot_d": 0.61, "t_d": 0.7, "l_r": 1.2, "b_dot_max": 1.5, "psi_max": 0.32,
+                  "psi_dot_impact": 0.83},
+    }
+
+
+def test_fig8_report_names_the_rows_lost_at_the_velocity_limit():
+    from toolbox.campaign_report import fig8_report
+
+    rows = [
+        _fig8_summary("at_limit", False, 2.05),
+        _fig8_summary("below_limit", False, 1.2),
+        _fig8_summary("fine", True, 1.4),
+    ]
+    text, png = fig8_report(rows, {"description": "test"})
+    notes = [line for line in text.splitlines() if line.startswith("- ")]
+    assert any("at_limit" in n and "velocity limit (2.05 m/s, limit 2.00 m/s)" in n for n in notes)
+    assert any("below_limit" in n and "not recovered" in n and "velocity limit" not in n for n in notes)
+    assert not any("fine" in n for n in notes)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"

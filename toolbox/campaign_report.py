@@ -107,14 +107,23 @@ def fig8_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> tu
                 f"- {s['run']}: impact rate {imp:.2f} rad/s exceeds ψ̇_lim + 0.05 = {lim + 0.05:.2f}."
             )
         if not s["recovered"]:
-            notes.append(f"- {s['run']}: **not recovered** here, recovered on the paper's robot.")
+            note = f"- {s['run']}: **not recovered** here, recovered on the paper's robot"
+            vlim = s.get("base_velocity_limit")
+            if vlim is not None and s["b_dot_max"] >= 0.98 * vlim:
+                note += (
+                    f"; the base reached its velocity limit ({s['b_dot_max']:.2f} m/s, limit {vlim:.2f} m/s) "
+                    f"before the tilt was recovered (paper: {paper.get('b_dot_max', float('nan')):.2f} m/s)"
+                )
+            notes.append(note + ".")
     lines += [
         "",
         "## Differences from the paper",
         "",
         "This is a different robot model (public URDF masses, primitive shapes, modelled wheels and "
         "actuators, a supervisor whose unpublished thresholds are assumed), so the numbers are not "
-        "expected to match; the table states them as they are.",
+        "expected to match; the table states them as they are. ψ̇_d is measured with the controller "
+        "running, as in the paper: the harder the controller works during the push, the stronger the "
+        "push the force search finds for the same ψ̇_d.",
     ]
     lines += [""] + (notes or ["- Every row recovered, as in the paper."])
     fig, axes = plt.subplots(1, 4, figsize=(14, 3.6), constrained_layout=True)

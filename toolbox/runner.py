@@ -380,6 +380,7 @@ def summarize(
         "wall_time_s": float(wall_time),
         "realtime_factor": float(sim_time / wall_time) if wall_time > 0 else math.inf,
         "psi_dot_impact_limit": controller.config.supervisor.psi_dot_impact_limit,
+        "base_velocity_limit": controller.robot.limits.base_velocity,
     }
 
 

@@ -143,12 +143,12 @@ class ClarabelBackend:
     def _polish(self, x, z, s, q, A, lba, uba, lbx, ubx) -> tuple[np.ndarray, bool]:
         """Exact solution on the active set identified by clarabel (kept only if it checks out).
 
-        The initial active set is the rows whose dual exceeds their slack (``z_i > s_i``: at an
-        interior-point solution one of the two tends to zero for every row, whatever the scaling).
-        At most :attr:`_polish_steps` primal-dual active-set corrections follow (drop rows with a multiplier of the wrong
-        sign, add the most violated row), since an interior point stopped at its tolerance may still
-        hesitate on weakly active rows. The result is kept only if it is feasible with multipliers of
-        the right sign (returned with True: a verified KKT point, hence the exact optimum of this
+        The initial active set is the rows whose dual exceeds their slack (``z_i > s_i``: at an interior-
+        point solution one of the two tends to zero for every row, whatever the scaling). At most
+        :attr:`_polish_steps` primal-dual active-set corrections follow (drop rows with a multiplier of
+        the wrong sign, add the most violated row), since an interior point stopped at its tolerance may
+        still hesitate on weakly active rows. The result is kept only if it is feasible with multipliers
+        of the right sign (returned with True: a verified KKT point, hence the exact optimum of this
         strictly convex QP); otherwise clarabel's own answer is returned with False.
         """
         eq_rows, ub_rows, lb_rows, ubx_idx, lbx_idx = self._blocks
