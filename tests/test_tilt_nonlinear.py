@@ -391,7 +391,7 @@ def test_an_exception_inside_casadi_is_a_status(nonlinear, monkeypatch):
 
 def test_a_robot_about_to_land_is_infeasible_and_never_raises(nonlinear):
     """tilt_qp_notes item 6: ψ = 0.01, ψ̇ = −0.8: Ψ₁ ≥ 0 cannot hold. DAQP's failed QP steps are
-    caught (sqpmethod does not report them) and the plan is a fallback with finite numbers."""
+    caught and the plan is a fallback with finite numbers."""
     nonlinear.reset()
     for _ in range(3):
         plan = nonlinear.solve(tilt_state(np.zeros(3), np.zeros(3), [0.01, -0.8, 0.0]))
