@@ -48,9 +48,11 @@ from ..impact import (
     PaperImpactEstimator,
     make_impact_estimator,
 )
+from ..mpc import tilt_nonlinear
 from ..mpc.plan import FALLBACKS
 from ..mpc.solve_mpc import Mpc
 from ..mpc.state import N_PARAMETERS, PARAMETER_LAYOUT
+from ..mpc.tilt_nonlinear import NonlinearTiltMpc
 from ..robot import Robot
 from ..solvers.base import STATUSES
 from ..solvers.casadi_conic import _DAQP_EXIT, CasadiConicBackend
@@ -68,6 +70,7 @@ _PREFIX_RE = re.compile(r"^[a-z][a-z0-9_]{0,30}$")
 _SZ_RE = re.compile(r"#define (\w+)_SZ_(ARG|RES|IW|W) (\d+)")
 _DAQP_MEM_RE = re.compile(r"static struct casadi_daqp_data (casadi_f\d+_mem)\[")
 _TEMPLATE_FILES = ("step", "supervisor", "impact", "mpc", "tables")
+_NL_KINDS = ("hard", "soft")
 _EXPECTED_LAYOUT = {
     "b": 6,
     "c": 6,
@@ -153,14 +156,32 @@ class MpcExport:
         slot: index in the C table (0 no tilt, 1 + axis tilt, 4 + axis landing).
         tag: e.g. 'no_tilt', 'tilt_front'.
         mpc: the Python MPC (its backends' Functions are generated).
+        hard, soft: the composed QP Functions of a linear MPC (None for a nonlinear one).
+        outputs: ``(x, p) → traj`` (a nonlinear MPC's also returns its violation, not used in C).
+        sqp: a nonlinear tilt MPC's ``{'hard': (iteration, check), 'soft': ...}``
+            (:func:`toolbox.mpc.tilt_nonlinear.sqp_functions`), else None.
     """
 
     slot: int
     tag: str
-    mpc: Mpc
-    hard: ca.Function
-    soft: ca.Function
+    mpc: Mpc | NonlinearTiltMpc
+    hard: ca.Function | None
+    soft: ca.Function | None
     outputs: ca.Function
+    sqp: dict[str, tuple[ca.Function, ca.Function]] | None = None
+
+    @property
+    def name(self) -> str:
+        """The MPC's name in Python (its QP's, or ``tilt_nonlinear_<axis>``)."""
+        return self.mpc.hard_nlp.name if self.sqp is not None else self.mpc.hard.name
+
+    @property
+    def n_decision(self) -> int:
+        return self.mpc.n_decision if self.sqp is not None else self.mpc.hard.n_decision
+
+    @property
+    def n_traj(self) -> int:
+        return self.outputs.nnz_out(0) if self.sqp is not None else self.hard.nnz_out(1)
 
 
 @dataclass
@@ -241,11 +262,11 @@ def prepare_export(
             f"{controller_path}: field 'solver.backend' is {ctrl_cfg.solver.backend!r}; the C export "
             "generates the DAQP backend only (set it to 'daqp')"
         )
-    tilt_model = getattr(ctrl_cfg.tilt, "model", "linear")
-    if tilt_model != "linear":
+    nl = ctrl_cfg.tilt.nonlinear
+    if ctrl_cfg.tilt.model == "nonlinear" and nl.hessian != "gauss_newton":
         raise ToolboxError(
-            f"{controller_path}: field 'tilt.model' is {tilt_model!r}; the C export generates the linear "
-            "tilt MPC (a QP) only"
+            f"{controller_path}: field 'tilt.nonlinear.hessian' is {nl.hessian!r}; the C export generates "
+            "the Gauss-Newton SQP of the nonlinear tilt MPC only (set it to 'gauss_newton')"
         )
     if dict(PARAMETER_LAYOUT) != _EXPECTED_LAYOUT:
         raise RuntimeError("toolbox.mpc.state.PARAMETER_LAYOUT changed: update templates/step.c.in")
@@ -261,8 +282,17 @@ def prepare_export(
             raise ToolboxError(str(exc)) from None
     exports = []
     for (mode, axis), m in mpcs.items():
-        hard, soft = qp_functions(m)
         tag = mode if axis is None else f"{mode}_{axis}"
+        if isinstance(m, NonlinearTiltMpc):
+            if m.backend_name != "daqp":
+                raise ToolboxError(
+                    f"the C export supports the nonlinear tilt MPC on DAQP only, got {m.backend_name!r}"
+                )
+            exports.append(
+                MpcExport(_mpc_slot(mode, axis), tag, m, None, None, m._outputs, dict(m.sqp_functions))
+            )
+            continue
+        hard, soft = qp_functions(m)
         exports.append(MpcExport(_mpc_slot(mode, axis), tag, m, hard, soft, m.hard.outputs))
     exports.sort(key=lambda e: e.slot)
     if [e.slot for e in exports] != list(range(len(exports))):
@@ -351,6 +381,154 @@ def _jerk_offsets(mpc: Mpc, name: str) -> tuple[int, int]:
     return sl.start, -1
 
 
+def _nonlinear_fields(n_nl: int, max_nlx: int, max_nlg: int) -> str:
+    """The workspace members of the nonlinear tilt MPCs (none without them)."""
+    if not n_nl:
+        return ""
+    return f"""    /* nonlinear tilt MPCs (NonlinearTiltMpc): warm starts per MPC and NLP, scratch */
+    int nl_has_warm[{n_nl}][2];
+    double nl_x[{n_nl}][2][{max_nlx}];
+    double nl_lx[{n_nl}][2][{max_nlx}];
+    double nl_lg[{n_nl}][2][{max_nlg}];
+    double nl_x0[{max_nlx}], nl_lx0[{max_nlx}], nl_lg0[{max_nlg}];
+    double nl_x1[{max_nlx}], nl_lx1[{max_nlx}], nl_lg1[{max_nlg}];
+    double nl_g[{max_nlg}];
+    double nl_kkt[{len(tilt_nonlinear.KKT_OUTPUTS)}];
+"""
+
+
+def _exitflag_cases(PU: str, failed_for_optimal: bool = False) -> str:
+    lines = []
+    for flag, status in sorted(_DAQP_EXIT.items()):
+        if failed_for_optimal and status == "optimal":
+            status = "failed"
+        lines.append(f"    case {flag}:\n        return {PU}_STATUS_{status.upper()};")
+    return "\n".join(lines)
+
+
+def _render_nonlinear(prep: PreparedExport) -> str:
+    ctrl = prep.controller_config
+    nl = next(e.mpc for e in prep.exports if e.sqp is not None)
+    if tilt_nonlinear.KKT_OUTPUTS != ("primal", "dual", "linear", "continuity"):
+        raise RuntimeError("toolbox.mpc.tilt_nonlinear.KKT_OUTPUTS changed: update templates/nonlinear.c.in")
+    return render(
+        "nonlinear.c.in",
+        P=prep.prefix,
+        PU=prep.prefix.upper(),
+        sqp_iterations=nl.sqp_iterations,
+        cold_start_iterations=nl.cold_start_iterations,
+        shift_fraction=c_double(nl._shift_fraction),
+        tolerance=c_double(ctrl.tilt.nonlinear.tolerance),
+        min_step_size=c_double(tilt_nonlinear.MIN_STEP_SIZE),
+        small_step_infeasibility=c_double(tilt_nonlinear.SMALL_STEP_INFEASIBILITY),
+        continuity_acceptance=c_double(tilt_nonlinear.CONTINUITY_ACCEPTANCE),
+        exitflag_cases=_exitflag_cases(prep.prefix.upper(), failed_for_optimal=True),
+    )
+
+
+def _generate_nonlinear(
+    prep, e: MpcExport, index, gen, root, sizes, wrappers, table_rows, nl_rows, prototypes
+):
+    """Generate a nonlinear tilt MPC: per NLP its SQP iteration and check Functions (one file, one
+    DAQP memory), its output Function; its rows of the MPC and NL tables."""
+    P, m = prep.prefix, e.mpc
+    nlps = []
+    for kind in _NL_KINDS:
+        iteration, check = e.sqp[kind]
+        name = f"{P}_nl_{e.tag}_{kind}"
+        c_file, h_file = _generate([iteration, check], name, gen)
+        sizes.update(_sizes(h_file))
+        mems = _DAQP_MEM_RE.findall(c_file.read_text())
+        if len(mems) != 1:
+            raise RuntimeError(f"{c_file.name}: expected one DAQP memory, found {mems}")
+        entry = f"{P}_casadi_{e.tag}_{kind}"
+        wrappers.append({"file": f"src/casadi/{name}_wrap.c", "gen": name})
+        (root / wrappers[-1]["file"]).write_text(
+            render(
+                "nl_wrap.c.in",
+                P=P,
+                entry=entry,
+                iteration_name=iteration.name(),
+                check_name=check.name(),
+                gen=name,
+                mpc_name=e.name,
+                kind=kind,
+                daqp_mem=mems[0],
+            )
+        )
+        prototypes.append(
+            f"int {entry}_iteration(const double* x, const double* lam_x, const double* lam_g, "
+            f"const double* p, double* x_next, double* lam_x_next, double* lam_g_next, double* g, "
+            f"double* kkt, {P}_workspace* ws, int* exitflag);"
+        )
+        prototypes.append(
+            f"int {entry}_check(const double* x, const double* lam_x, const double* lam_g, const double* p, "
+            f"double* g, double* kkt, {P}_workspace* ws);"
+        )
+        if iteration.nnz_out(4) != len(tilt_nonlinear.KKT_OUTPUTS):
+            raise RuntimeError(f"{e.tag}: unexpected kkt size {iteration.nnz_out(4)}")
+        nlps.append(f"{{{iteration.nnz_in(0)}, {iteration.nnz_in(2)}, {entry}_iteration, {entry}_check}}")
+    name = f"{P}_out_{e.tag}"
+    c_file, h_file = _generate([e.outputs], name, gen)
+    sizes.update(_sizes(h_file))
+    out_entry = f"{P}_casadi_{e.tag}_outputs"
+    wrappers.append({"file": f"src/casadi/{name}_wrap.c", "gen": name})
+    (root / wrappers[-1]["file"]).write_text(
+        render(
+            "out_wrap.c.in",
+            P=P,
+            entry=out_entry,
+            function_name=e.outputs.name(),
+            gen=name,
+            mpc_name=e.name,
+            what="NonlinearTiltMpc._outputs, the plan by forward simulation",
+            used_for="for every plan of the nonlinear tilt MPC",
+            extra_res="    ws->res[1] = 0;   /* the violation: not needed */\n",
+        )
+    )
+    prototypes.append(f"int {out_entry}(const double* x, const double* p, double* traj, {P}_workspace* ws);")
+    sl = m._output_slices
+    jb, jc = sl["jerk_b"].start, sl["jerk_c"].start
+    table_rows.append(
+        f'    {{"{e.name}", {e.n_decision}, {e.n_decision}, {e.n_traj}, {{{jb}, -1}}, {{{jc}, -1}}, 1, '
+        f"{c_double(m.frame_angle_offset)}, NULL, NULL, {out_entry}, {index}}},  /* slot {e.slot}: {e.tag} */"
+    )
+    nl_rows.append(f"    {{{e.slot}, {{{', '.join(nlps)}}}}},  /* {e.tag} */")
+    if e.n_decision != 2 * m.N or e.outputs.nnz_in(0) != e.n_decision:
+        raise RuntimeError(f"{e.tag}: unexpected decision vector size")
+
+
+def _manifest_entry(e: MpcExport) -> dict[str, Any]:
+    if e.sqp is None:
+        return {
+            "slot": e.slot,
+            "tag": e.tag,
+            "name": e.name,
+            "model": "qp",
+            "hard_function": e.hard.name(),
+            "soft_function": e.soft.name(),
+            "outputs_function": e.outputs.name(),
+            "n_decision": e.n_decision,
+            "n_x_soft": e.soft.nnz_out(0),
+            "n_traj": e.n_traj,
+        }
+    return {
+        "slot": e.slot,
+        "tag": e.tag,
+        "name": e.name,
+        "model": "nonlinear",
+        "hard_function": f"{e.sqp['hard'][0].name()}, {e.sqp['hard'][1].name()}",
+        "soft_function": f"{e.sqp['soft'][0].name()}, {e.sqp['soft'][1].name()}",
+        "outputs_function": e.outputs.name(),
+        "n_decision": e.n_decision,
+        "n_x_hard": e.sqp["hard"][0].nnz_in(0),
+        "n_x_soft": e.sqp["soft"][0].nnz_in(0),
+        "n_g_hard": e.sqp["hard"][0].nnz_in(2),
+        "n_g_soft": e.sqp["soft"][0].nnz_in(2),
+        "n_traj": e.n_traj,
+    }
+
+
 def write_export(prep: PreparedExport, example: bool = True, progress=None) -> ExportResult:
     """Generate the library of ``prep`` into a temporary folder, then move it to ``prep.out``.
 
@@ -393,7 +571,14 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
     sizes: dict[str, dict[str, int]] = {}
     wrappers: list[dict[str, str]] = []
     table_rows, prototypes = [], []
+    nl_rows: list[str] = []
+    nl_exports = [e for e in prep.exports if e.sqp is not None]
     for e in prep.exports:
+        if e.sqp is not None:
+            _generate_nonlinear(
+                prep, e, len(nl_rows), gen, root, sizes, wrappers, table_rows, nl_rows, prototypes
+            )
+            continue
         m = e.mpc
         entries = {}
         for kind, fn in (("hard", e.hard), ("soft", e.soft)):
@@ -436,6 +621,9 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
                 function_name=e.outputs.name(),
                 gen=name,
                 mpc_name=m.hard.name,
+                what="CondensedQp.outputs",
+                used_for="used by the previous-plan and zero-jerk fallbacks",
+                extra_res="",
             )
         )
         prototypes.append(f"int {entry}(const double* x, const double* p, double* traj, {P}_workspace* ws);")
@@ -448,7 +636,7 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
             f'    {{"{m.hard.name}", {m.hard.n_decision}, {e.soft.nnz_out(0)}, {e.hard.nnz_out(1)}, '
             f"{{{jb[0]}, {jb[1]}}}, {{{jc[0]}, {jc[1]}}}, {int(has_frame)}, "
             f"{c_double(m.frame_angle_offset if has_frame else 0.0)}, {entries['hard']}, {entries['soft']}, "
-            f"{entries['outputs']}}},  /* slot {e.slot}: {e.tag} */"
+            f"{entries['outputs']}, -1}},  /* slot {e.slot}: {e.tag} */"
         )
         if e.hard.nnz_out(0) != m.hard.n_decision or m.hard.n_decision % m.N:
             raise RuntimeError(f"{e.tag}: unexpected decision vector size {e.hard.nnz_out(0)}")
@@ -471,9 +659,14 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
     qp_sizes = [s for fn, s in sizes.items() if fn not in impact_sizes]
     sz = {k: max(s.get(k, 0) for s in qp_sizes) for k in ("ARG", "RES", "IW", "W")}
     isz = {k: max(max(s.get(k, 0) for s in impact_sizes.values()), 1) for k in ("ARG", "RES", "IW", "W")}
-    max_decision = max(e.mpc.hard.n_decision for e in prep.exports)
-    max_x = max(max(e.soft.nnz_out(0), e.hard.nnz_out(0)) for e in prep.exports)
-    max_traj = max(e.hard.nnz_out(1) for e in prep.exports)
+    max_decision = max(e.n_decision for e in prep.exports)
+    max_x = max(
+        max(e.soft.nnz_out(0), e.hard.nnz_out(0)) if e.sqp is None else e.n_decision for e in prep.exports
+    )
+    max_traj = max(e.n_traj for e in prep.exports)
+    n_nl = len(nl_exports)
+    max_nlx = max((e.sqp[k][0].nnz_in(0) for e in nl_exports for k in _NL_KINDS), default=0)
+    max_nlg = max((e.sqp[k][0].nnz_in(2) for e in nl_exports for k in _NL_KINDS), default=0)
     n_mpc = len(prep.exports)
     ws_bytes = (
         8
@@ -486,6 +679,10 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
             + max_traj
             + N_PARAMETERS
             + n_mpc * max_decision
+            + n_nl * 2 * (2 * max_nlx + max_nlg)
+            + 4 * max_nlx
+            + 4 * max_nlg
+            + len(tilt_nonlinear.KKT_OUTPUTS)
         )
         + 256
     )
@@ -530,6 +727,7 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
         SZ_RES=max(sz["RES"], 3),
         SZ_IW=max(sz["IW"], 1),
         SZ_W=max(sz["W"], 1),
+        nonlinear_fields=_nonlinear_fields(n_nl, max_nlx, max_nlg),
     )
     (root / "include" / f"{P}.h").write_text(header)
 
@@ -559,6 +757,8 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
         param_defines="\n".join(offsets),
         N_MPC=n_mpc,
         casadi_prototypes="\n".join(prototypes),
+        N_NL=n_nl,
+        nl_extern=f"extern const {P}_nl_def {P}_NL[{PU}_N_NL];" if n_nl else "",
     )
     (root / "src" / f"{P}_internal.h").write_text(internal)
 
@@ -591,10 +791,14 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
             ),
         ),
         "step": render("step.c.in", **common),
+        **({"nonlinear": _render_nonlinear(prep)} if n_nl else {}),
         "tables": render(
             "tables.c.in",
             **common,
             mpc_table="\n".join(table_rows),
+            nl_table=(
+                f"\nconst {P}_nl_def {P}_NL[{PU}_N_NL] = {{\n" + "\n".join(nl_rows) + "\n};\n" if n_nl else ""
+            ),
             state_names="\n".join(f'    case {PU}_{s.upper()}:\n        return "{s}";' for s in STATES),
             axis_names=_name_cases(PU, AXIS_NAMES, "AXIS_", "none", "NONE"),
             status_names=_name_cases(PU, STATUSES, "STATUS_", "no_qp", "NONE"),
@@ -617,7 +821,7 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
     (root / "example" / "main.c").write_text(render("main.c.in", **common))
     (root / "bench" / "bench.c").write_text(render("bench.c.in", **common))
 
-    template_sources = [f"src/{P}_{stem}.c" for stem in _TEMPLATE_FILES]
+    template_sources = [f"src/{P}_{stem}.c" for stem in (*_TEMPLATE_FILES, *(("nonlinear",) if n_nl else ()))]
     casadi_sources = [w["file"] for w in wrappers] + [f"gen/{P}_impact_gen.c"]
     (root / "Makefile").write_text(
         render(
@@ -682,20 +886,8 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
             "sha256": _sha256(prep.controller_path),
             "config": ctrl.model_dump(mode="json"),
         },
-        "mpcs": [
-            {
-                "slot": e.slot,
-                "tag": e.tag,
-                "name": e.mpc.hard.name,
-                "hard_function": e.hard.name(),
-                "soft_function": e.soft.name(),
-                "outputs_function": e.outputs.name(),
-                "n_decision": e.mpc.hard.n_decision,
-                "n_x_soft": e.soft.nnz_out(0),
-                "n_traj": e.hard.nnz_out(1),
-            }
-            for e in prep.exports
-        ],
+        "mpcs": [_manifest_entry(e) for e in prep.exports],
+        "tilt_model": ctrl.tilt.model,
         "impact_estimator": sup.impact_estimator,
         "workspace_bytes_estimate": ws_bytes,
         "casadi_work": sz,
