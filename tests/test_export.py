@@ -113,8 +113,14 @@ def test_other_backends_models_and_bad_prefixes_are_refused(capsys, tmp_path):
         capsys, _export_cli(out, _controller_yaml(tmp_path, solver__backend="clarabel")), "'solver.backend'"
     )
     _assert_one_line_error(capsys, _export_cli(out, str(CONTROLLER_YAML), "--prefix", "9lives"), "--prefix")
-    tilt = {**yaml.safe_load(CONTROLLER_YAML.read_text())["tilt"], "model": "nonlinear"}
-    _assert_one_line_error(capsys, _export_cli(out, _controller_yaml(tmp_path, tilt=tilt)), "tilt.model")
+    tilt = {
+        **yaml.safe_load(CONTROLLER_YAML.read_text())["tilt"],
+        "model": "nonlinear",
+        "nonlinear": {"hessian": "exact"},
+    }
+    _assert_one_line_error(
+        capsys, _export_cli(out, _controller_yaml(tmp_path, tilt=tilt)), "'tilt.nonlinear.hessian'"
+    )
     assert not out.exists()
 
 

@@ -297,6 +297,43 @@ def test_more_sqp_iterations_converge(robot, nonlinear):
     assert primal[3] < 1e-10 and dual[3] < 1e-6
 
 
+def test_the_sqp_loop_takes_the_steps_of_casadis_sqpmethod(robot, nonlinear):
+    """The composed SQP iteration (shared with the C export) against CasADi's own ``sqpmethod`` with
+    full steps and the same Hessian, Jacobian and DAQP options on the same NLP: same iterates."""
+    import casadi as ca
+
+    from toolbox.solvers.casadi_conic import conic_options
+
+    nlp, ctrl = nonlinear.hard_nlp, nonlinear.ctrl
+    p = pack_parameters(tilt_state(np.zeros(3), np.zeros(3), [0.05, 1.0, -2.4]))
+    for k in (1, 3):
+        qp_opts = {**conic_options("daqp", ctrl.solver), "print_time": False}
+        opts = {
+            "qpsol": "daqp",
+            "qpsol_options": qp_opts,
+            "max_iter": k,
+            "max_iter_ls": 0,
+            "tol_pr": ctrl.tilt.nonlinear.tolerance,
+            "tol_du": ctrl.tilt.nonlinear.tolerance,
+            "min_step_size": 1e-14,
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "print_time": False,
+            "error_on_fail": False,
+            "calc_lam_p": False,
+            "hessian_approximation": "exact",
+            "jac_fg": nlp.jac_fg,
+            "hess_lag": nlp.hess_gn,
+        }
+        sqp = ca.nlpsol("reference_sqp", "sqpmethod", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts)
+        ref = sqp(x0=0, p=p, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+        ours = nonlinear.run_sqp(p, k)
+        assert ours.accepted and ours.stats.iterations == sqp.stats()["iter_count"] == k
+        assert np.max(np.abs(ours.x - ref["x"].full().ravel())) <= 1e-9 * (1 + np.max(np.abs(ours.x)))
+        assert np.max(np.abs(ours.lam_g - ref["lam_g"].full().ravel())) <= 1e-6
+
+
 def test_exact_hessian_converges_to_the_same_solution_more_slowly(robot, nonlinear):
     """The regularised exact Hessian converges linearly here (the regularisation CasADi adds to keep
     the QPs convex is large), Gauss–Newton in 4 iterations."""

@@ -222,6 +222,12 @@ def cmd_export(args: argparse.Namespace) -> int:
         f"{c.max_command_difference:.3g} (other numbers {c.max_number_difference:.3g}; tolerance "
         f"{report.tolerance:g}); states {c.states_visited}; fallbacks {c.fallbacks}"
     )
+    print(
+        f"verify: {c.tilt_steps} tilt steps, max |command difference| {c.tilt_max_command_difference:.3g}; "
+        f"fallbacks {c.tilt_fallbacks}"
+    )
+    if c.nonlinear_attempts:
+        print(f"verify: nonlinear tilt MPC, SQP attempts per tilt step: {c.nonlinear_attempts}")
     print(f"verify: example program: {report.example}")
     if report.valgrind is not None:
         print(f"verify: valgrind memcheck: {report.valgrind}")

@@ -21,9 +21,24 @@ def _table(head: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:
     return "\n".join(lines)
 
 
-def _files_rows(P: str) -> list[tuple[str, ...]]:
+def _files_rows(P: str, nonlinear: bool = False) -> list[tuple[str, ...]]:
     cg, tp = "`casadi.CodeGenerator`", "template"
-    return [
+    nl_rows = [
+        (
+            f"`gen/{P}_nl_tilt_<axis>_hard.c`, `_soft.c`",
+            cg,
+            "the nonlinear tilt MPC's SQP iteration `(x, λ_x, λ_g, p) → (x⁺, λ_x⁺, λ_g⁺, g, kkt)` (the QP of "
+            "the NLP linearised at x solved by DAQP, the full step) and its KKT check `(x, λ_x, λ_g, p) → "
+            "(g, kkt)`: the very Functions `toolbox.mpc.tilt_nonlinear.sqp_functions` gives Python",
+        ),
+        (
+            f"`src/{P}_nonlinear.c`",
+            tp,
+            "`NonlinearTiltMpc.solve`: attempts hard warm → hard cold → soft warm → soft cold, the shifted "
+            "warm start, the SQP loop of `_Sqp.solve` and its acceptance, previous plan, zero jerk",
+        ),
+    ]
+    return (nl_rows if nonlinear else []) + [
         (
             f"`gen/{P}_qp_<mpc>_hard.c`, `_soft.c`",
             cg,
@@ -73,8 +88,14 @@ def _files_rows(P: str) -> list[tuple[str, ...]]:
     ]
 
 
-def _python_rows(P: str) -> list[tuple[str, ...]]:
-    return [
+def _python_rows(P: str, nonlinear: bool = False) -> list[tuple[str, ...]]:
+    nl_rows = [
+        (
+            f"`{P}_nl_solve`, `attempt`, `shifted`, `sqp_solve`",
+            "`NonlinearTiltMpc.solve`, `_attempt`, `_shifted`, `_Sqp.solve`",
+        )
+    ]
+    return (nl_rows if nonlinear else []) + [
         (f"`{P}_init`, `{P}_reset`", "`Controller.__init__`, `Controller.reset`"),
         (f"`{P}_step`", "`Controller.step` (`_mpc_state`, `_apply_xy`, `_apply_tilt`, `_stop`, `_command`)"),
         (
@@ -99,12 +120,44 @@ def export_readme(prep, manifest: dict[str, Any]) -> str:
     ctrl = prep.controller_config
     mpcs = "\n".join(
         f"| {m['slot']} | `{m['name']}` | `{m['hard_function']}`, `{m['soft_function']}`, "
-        f"`{m['outputs_function']}` | {m['n_decision']} jerks, soft QP {m['n_x_soft']} variables |"
+        f"`{m['outputs_function']}` | {m['n_decision']} jerks, "
+        + (
+            f"soft QP {m['n_x_soft']} variables |"
+            if m.get("model") != "nonlinear"
+            else f"NLP {m['n_x_hard']} variables (soft {m['n_x_soft']}), {m['n_g_hard']} rows |"
+        )
         for m in manifest["mpcs"]
     )
+    nonlinear = ctrl.tilt.model == "nonlinear"
     daqp_headers = ", ".join(manifest["daqp"]["headers"])
-    files_table = _table(("files", "made by", "content"), _files_rows(P))
-    python_table = _table(("C", "Python"), _python_rows(P))
+    files_table = _table(("files", "made by", "content"), _files_rows(P, nonlinear))
+    python_table = _table(("C", "Python"), _python_rows(P, nonlinear))
+    nl = ctrl.tilt.nonlinear
+    nonlinear_section = (
+        f"""
+## The nonlinear tilt MPC
+
+The controller config has `tilt.model: nonlinear`: the tilt MPCs are
+`toolbox.mpc.tilt_nonlinear.NonlinearTiltMpc` (exact rotation (3), multiple shooting, SQP with DAQP;
+`sqp_iterations: {nl.sqp_iterations}`, `cold_start_iterations: {nl.cold_start_iterations}`, Hessian
+`{nl.hessian}`). CasADi 3.8 can generate C for its `nlpsol('sqpmethod')` with DAQP, but the generated
+solver ignores the QP's return flag (it takes the step of a failed QP) and returns neither its status
+nor its iteration count, so the MPC's acceptance rules could not be reproduced from it. Instead one
+SQP iteration is a composed CasADi Function (the continuity constraints linearised at the iterate, the
+constant Gauss–Newton Hessian, DAQP, the full step) and a second one gives the KKT quantities; Python
+evaluates these very Functions inside `_Sqp.solve`, and `src/{P}_nonlinear.c` runs the same loop
+around their generated code: the real-time iteration from the previous primal-dual solution shifted
+by the control period, the cold start, the acceptance (every QP solved, finite, linear constraints to
+`solver.feasibility_check`, continuity residual below `CONTINUITY_ACCEPTANCE`), then the soft NLP, the
+previous plan and zero jerks, and the plan by forward simulation. The warm starts (primal and dual,
+per axis, hard and soft) live in the workspace and are cleared by `{P}_reset()`. `toolbox export
+--verify` replays the recorded states through both and counts the SQP attempts of the tilt steps in
+`verify/report.json` (`nonlinear_attempts`); on the paper configuration the commands are
+bit-identical.
+"""
+        if nonlinear
+        else ""
+    )
     ws_kib = (manifest["workspace_bytes_estimate"] + 1023) // 1024
     return f"""# `{P}`: the tilt-recovery controller as a C library
 
@@ -118,7 +171,7 @@ for the robot config `{prep.robot_path.name}` (robot '{prep.robot_config.name}')
 One call of `{P}_step()` per control period does what `toolbox.controller.Controller.step` does in
 Python: the supervisor of Fig. 4 with its impact estimator, the MPC of the supervisor state (DAQP; hard
 QP, then soft QP, then the previous plan shifted by one sample, then zero jerks), and the commands.
-
+{nonlinear_section}
 ## Build
 
 ```sh

@@ -369,6 +369,12 @@ class Comparison:
         replay_reproduces_log: largest |replayed − logged| base velocity command of the recordings made
             with the export's configuration (0 when the replay reproduces the closed loop), or None.
         per_recording: name → number of steps.
+        tilt_steps: steps that ended in the tilt state (the tilt MPC solved).
+        tilt_fallbacks: fallback → number of those steps that used it.
+        tilt_max_command_difference: largest |C − Python| of a command over those steps.
+        nonlinear_attempts: for a nonlinear tilt MPC (``tilt.model: nonlinear``), the sequence of SQP
+            attempts Python made at a tilt step (``NonlinearTiltMpc.attempts``, e.g. 'hard warm optimal'
+            for an accepted real-time iteration) → number of steps; empty for the linear one.
     """
 
     n_states: int = 0
@@ -380,6 +386,10 @@ class Comparison:
     fallbacks: dict[str, int] = field(default_factory=dict)
     replay_reproduces_log: float | None = None
     per_recording: dict[str, int] = field(default_factory=dict)
+    tilt_steps: int = 0
+    tilt_fallbacks: dict[str, int] = field(default_factory=dict)
+    tilt_max_command_difference: float = 0.0
+    nonlinear_attempts: dict[str, int] = field(default_factory=dict)
     python_rows: list[dict[str, Any]] = field(default_factory=list, repr=False)
 
     def ok(self, tolerance: float) -> bool:
@@ -395,6 +405,10 @@ class Comparison:
             "fallbacks": self.fallbacks,
             "replay_reproduces_log": self.replay_reproduces_log,
             "recordings": self.per_recording,
+            "tilt_steps": self.tilt_steps,
+            "tilt_fallbacks": self.tilt_fallbacks,
+            "tilt_max_command_difference": _json_number(self.tilt_max_command_difference),
+            "nonlinear_attempts": self.nonlinear_attempts,
             "first_mismatches": self.first_mismatches,
         }
 
@@ -415,7 +429,8 @@ def compare(
 ) -> Comparison:
     """Replay ``recordings`` through the Python controller and the C library in lockstep."""
     from ..mpc.plan import FALLBACKS
-    from ..supervisor import STATES
+    from ..mpc.tilt_nonlinear import NonlinearTiltMpc
+    from ..supervisor import STATES, TILT
 
     cmp = Comparison()
     inp = lib.input
@@ -458,11 +473,21 @@ def compare(
             fb = "no_plan" if py["fallback"] < 0 else FALLBACKS[py["fallback"]]
             cmp.fallbacks[fb] = cmp.fallbacks.get(fb, 0) + 1
             bad = [c for c in DECISION_COLUMNS if py[c] != cr[c]]
+            tilting = out.state == TILT
             for c in NUMBER_COLUMNS:
                 d = _close(py[c], cr[c])
                 cmp.max_number_difference = max(cmp.max_number_difference, d)
                 if c in COMMAND_COLUMNS:
                     cmp.max_command_difference = max(cmp.max_command_difference, d)
+                    if tilting:
+                        cmp.tilt_max_command_difference = max(cmp.tilt_max_command_difference, d)
+            if tilting:
+                cmp.tilt_steps += 1
+                cmp.tilt_fallbacks[fb] = cmp.tilt_fallbacks.get(fb, 0) + 1
+                mpc = mpcs[("tilt", out.axis)]
+                if isinstance(mpc, NonlinearTiltMpc):
+                    key = ", ".join(" ".join(a) for a in mpc.attempts)
+                    cmp.nonlinear_attempts[key] = cmp.nonlinear_attempts.get(key, 0) + 1
             if bad:
                 cmp.decisions_identical = False
                 if len(cmp.first_mismatches) < 10:

@@ -1,0 +1,129 @@
+"""``toolbox export`` of the nonlinear tilt MPC (``tilt.model: nonlinear``) against the Python step.
+
+The reference is the Python controller itself (``Controller.step`` with
+:class:`~toolbox.mpc.tilt_nonlinear.NonlinearTiltMpc`), run in lockstep with the C step on recorded
+closed-loop states: never stored output. The SQP of both is the same CasADi Functions (Python
+evaluates them, the C is generated from them), so the commands are compared to the export tolerance
+1e-8 (they are bit-identical where measured).
+
+All slow (``-m slow``): a short-horizon export (N = 6) built by its Makefile at -O2 with
+``-Wall -Wextra -Werror`` and compared on the medium push, a turning run and a stressed copy (every
+fallback of the tilt MPC); and ``toolbox export --verify`` of ``configs/controllers/paper_nonlinear.yaml``
+(N = 16, ≥ 1000 states).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+import yaml
+
+from toolbox.cli import main
+from toolbox.export import export_controller
+from toolbox.export.cabi import ExportedLibrary
+from toolbox.export.codegen import MANIFEST
+from toolbox.export.verify import (
+    compare,
+    example_scenario,
+    record_scenarios,
+    run_make,
+    stress_recording,
+    turning_scenario,
+)
+from toolbox.mpc.tilt_nonlinear import NonlinearTiltMpc
+
+from .conftest import ROBOT_YAML, ROOT
+
+NONLINEAR_YAML = ROOT / "configs" / "controllers" / "paper_nonlinear.yaml"
+TOLERANCE = 1e-8
+needs_cc = pytest.mark.skipif(
+    shutil.which("cc") is None or shutil.which("make") is None, reason="no C toolchain"
+)
+
+
+def test_the_shipped_nonlinear_config_is_paper_yaml_with_the_nonlinear_model():
+    data = yaml.safe_load(NONLINEAR_YAML.read_text())
+    paper = yaml.safe_load((ROOT / "configs" / "controllers" / "paper.yaml").read_text())
+    assert data["tilt"].pop("model") == "nonlinear"
+    data["tilt"].pop("nonlinear")
+    assert data == paper
+
+
+@pytest.fixture(scope="module")
+def short_nonlinear_export(tmp_path_factory):
+    """paper_nonlinear.yaml with N = 6, exported and built by its Makefile (-O2, -Wall -Wextra -Werror)."""
+    if shutil.which("cc") is None or shutil.which("make") is None:
+        pytest.skip("no C toolchain")
+    tmp = tmp_path_factory.mktemp("nonlinear_export")
+    data = yaml.safe_load(NONLINEAR_YAML.read_text())
+    data["horizon"] = 6
+    ctrl_yaml = tmp / "short_nonlinear.yaml"
+    ctrl_yaml.write_text(yaml.safe_dump(data))
+    out = tmp / "export"
+    result, prep = export_controller(ROBOT_YAML, ctrl_yaml, out, prefix="tnl")
+    proc = run_make(out, "lib", "build/example")
+    assert "-Wall -Wextra -Werror" in proc.stdout and "warning" not in (proc.stdout + proc.stderr).lower()
+    return out, prep, ExportedLibrary(out / "build" / "libtnl.so", "tnl"), result
+
+
+@pytest.mark.slow
+@needs_cc
+def test_nonlinear_export_layout(short_nonlinear_export):
+    out, prep, _, result = short_nonlinear_export
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert manifest["tilt_model"] == "nonlinear"
+    nl = [m for m in manifest["mpcs"] if m.get("model") == "nonlinear"]
+    assert [m["tag"] for m in nl] == ["tilt_front", "tilt_left", "tilt_right"]
+    assert all(m["n_x_hard"] == 4 * 6 and m["n_decision"] == 12 for m in nl)
+    for rel in ("gen/tnl_nl_tilt_front_hard.c", "gen/tnl_nl_tilt_left_soft.c", "src/tnl_nonlinear.c"):
+        assert (out / rel).is_file(), rel
+    gen = (out / "gen" / "tnl_nl_tilt_front_hard.c").read_text()
+    assert "tilt_nonlinear_front_sqp_iteration" in gen and "daqp_solve" in gen
+    assert "The nonlinear tilt MPC" in (out / "README.md").read_text()
+    assert all(isinstance(prep.mpcs[("tilt", a)], NonlinearTiltMpc) for a in ("front", "left", "right"))
+
+
+@pytest.mark.slow
+@needs_cc
+def test_nonlinear_c_step_matches_the_python_step_through_rti_and_fallbacks(short_nonlinear_export):
+    out, prep, lib, _ = short_nonlinear_export
+    rc, ctrl = prep.robot_config, prep.controller_config
+    recs = record_scenarios([example_scenario(rc, ctrl), turning_scenario(rc, ctrl)], rc, ctrl, prep.mpcs)
+    recs.append(stress_recording(recs[0], prep.robot))
+    cmp = compare(lib, prep.robot, ctrl, prep.mpcs, recs)
+    print("\nnonlinear export N = 6:", json.dumps(cmp.summary(), default=str))
+    assert cmp.decisions_identical, cmp.first_mismatches
+    assert cmp.max_number_difference <= TOLERANCE
+    assert cmp.tilt_steps >= 10
+    # the tilt steps went through warm-started real-time iterations, cold starts and every fallback
+    assert {"none", "soft", "previous_plan", "zero_jerk"} <= set(cmp.tilt_fallbacks)
+    attempts = " | ".join(cmp.nonlinear_attempts)
+    assert "hard warm optimal" in attempts and "hard cold" in attempts and "soft cold optimal" in attempts
+
+
+@pytest.mark.slow
+@needs_cc
+def test_paper_nonlinear_export_verifies(tmp_path, capsys):
+    out = tmp_path / "export"
+    rc = main(
+        [
+            "export",
+            "--robot",
+            str(ROBOT_YAML),
+            "--controller",
+            str(NONLINEAR_YAML),
+            "--out",
+            str(out),
+            "--verify",
+        ]
+    )
+    stdout = capsys.readouterr().out
+    print(stdout)
+    assert rc == 0 and "verify: OK" in stdout
+    report = json.loads((out / "verify" / "report.json").read_text())
+    assert report["ok"] and report["decisions_identical"] and report["n_states"] >= 1000
+    assert report["max_number_difference"] <= TOLERANCE
+    assert report["tilt_steps"] > 50 and report["nonlinear_attempts"]
+    assert {"none", "soft", "previous_plan"} <= set(report["tilt_fallbacks"])
