@@ -1,7 +1,8 @@
 """Time of one controller step, exported C (pure C loop) against the Python controller, per mode.
 
 Usage: python benchmarks/bench_codegen.py [--export DIR] [--repeat 20] [--python-repeat 3]
-                                          [--robot FILE] [--controller FILE] [--jobs N] [--json FILE]
+                                          [--robot FILE] [--controller FILE | --nonlinear]
+                                          [--jobs N] [--json FILE]
 
 Both replay the same measured states: those of the shipped scenarios (``scenarios/*.yaml``) and of a
 turning run, recorded in closed loop with the Python controller on the reduced model. The C side is
@@ -10,6 +11,10 @@ replayed ``--repeat`` times); ``build/bench_alloc`` counts the heap calls inside
 side times ``Controller.step`` with ``time.perf_counter``. A step is filed under the supervisor state
 it ends in (the MPC it solved; 'fallen' solves none). Without ``--export`` the configs are exported
 into a temporary folder and built with ``-O2`` first (a few minutes).
+
+``--nonlinear`` benchmarks ``configs/controllers/paper_nonlinear.yaml`` (``tilt.model: nonlinear``):
+the 'tilt' row is then the nonlinear tilt MPC's step (real-time iteration SQP, its cold starts and
+fallbacks), C against Python.
 """
 
 from __future__ import annotations
@@ -58,11 +63,18 @@ def main() -> None:
     ap.add_argument("--export", help="an existing export folder (built with `make bench bench-alloc`)")
     ap.add_argument("--robot", default=str(ROOT / "configs/robots/pepper.yaml"))
     ap.add_argument("--controller", default=str(ROOT / "configs/controllers/paper.yaml"))
+    ap.add_argument(
+        "--nonlinear",
+        action="store_true",
+        help="the controller configs/controllers/paper_nonlinear.yaml (tilt.model: nonlinear)",
+    )
     ap.add_argument("--repeat", type=int, default=20, help="passes of the C loop over the states")
     ap.add_argument("--python-repeat", type=int, default=3, help="passes of the Python loop")
     ap.add_argument("--jobs", type=int, help="parallel compile jobs")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args()
+    if args.nonlinear:
+        args.controller = str(ROOT / "configs/controllers/paper_nonlinear.yaml")
 
     robot_cfg, ctrl = load_robot(args.robot), load_controller(args.controller)
     robot = Robot(robot_cfg)
@@ -98,7 +110,8 @@ def main() -> None:
     py = python_times(robot, ctrl, mpcs, recordings, args.python_repeat)
 
     print(
-        f"{prefix}: N = {ctrl.horizon}, T = {ctrl.sampling_period} s; {n} recorded states "
+        f"{prefix}: N = {ctrl.horizon}, T = {ctrl.sampling_period} s, tilt model {ctrl.tilt.model}; "
+        f"{n} recorded states "
         f"({len(recordings)} runs), C x{args.repeat}, Python x{args.python_repeat}"
     )
     head = (
@@ -106,7 +119,13 @@ def main() -> None:
         f"{'ratio':>8}{'mallocs/step':>14}"
     )
     print(head + "\n" + f"{'':<16}{'[us]':>10}{'[us]':>9}{'[us]':>11}{'[us]':>9}")
-    figures = {"prefix": prefix, "horizon": ctrl.horizon, "states": n, "modes": {}}
+    figures = {
+        "prefix": prefix,
+        "horizon": ctrl.horizon,
+        "tilt_model": ctrl.tilt.model,
+        "states": n,
+        "modes": {},
+    }
     for mode in STATES:
         if mode not in c or not py[mode]:
             continue

@@ -9,6 +9,12 @@ Functions the Python controller evaluates:
   check), reached through ``Mpc → backend.function`` (:func:`qp_functions`);
 * the output Function ``(x, p) → traj`` of each MPC (``Mpc.hard.outputs``, for the previous-plan and
   zero-jerk fallbacks);
+* with ``tilt.model: nonlinear``, for each nonlinear tilt MPC
+  (:class:`~toolbox.mpc.tilt_nonlinear.NonlinearTiltMpc`) and each of its NLPs (hard, soft): the SQP
+  iteration and KKT-check Functions of :func:`toolbox.mpc.tilt_nonlinear.sqp_functions` (the QP of
+  the linearised NLP with DAQP, the full step), the very ones its Python SQP loop evaluates, and its
+  output Function (the plan by forward simulation). CasADi's generated ``sqpmethod`` is not used: it
+  ignores the QP's return flag and returns no status, so the MPC's acceptance could not be rebuilt;
 * the impact estimators' formulas: the potential ``V(ψ)`` and ``V'(ψ)`` of each axis'
   :class:`~toolbox.impact.ExactRotationImpactEstimator` (its ``_V``, ``_dV``) and the acceleration
   (28) of each :class:`~toolbox.impact.PaperImpactEstimator` (its ``_acc``).
@@ -16,8 +22,10 @@ Functions the Python controller evaluates:
 What is **templated** (``templates/*.in``, filled from the configs with :class:`string.Template`):
 the supervisor's decision logic (``supervisor.c.in`` ↔ :class:`toolbox.supervisor.Supervisor`), the
 estimators' case analysis (``impact.c.in`` ↔ ``predict``), the fallback chain and the plan shift
-(``mpc.c.in`` ↔ :meth:`toolbox.mpc.solve_mpc.Mpc.solve`), the controller step (``step.c.in`` ↔
-:meth:`toolbox.controller.Controller.step`: jerk integration, hold along the axis, stop when fallen),
+(``mpc.c.in`` ↔ :meth:`toolbox.mpc.solve_mpc.Mpc.solve`), the nonlinear tilt MPC's attempts, warm
+start, SQP loop and acceptance (``nonlinear.c.in`` ↔ :meth:`NonlinearTiltMpc.solve`,
+``_Sqp.solve``), the controller step (``step.c.in`` ↔ :meth:`toolbox.controller.Controller.step`:
+jerk integration, hold along the axis, stop when fallen),
 the public header, the build files, an example and a benchmark program.
 
 Every check of a request happens in :func:`prepare_export`, before anything is written; then

@@ -152,8 +152,9 @@ by the control period, the cold start, the acceptance (every QP solved, finite, 
 previous plan and zero jerks, and the plan by forward simulation. The warm starts (primal and dual,
 per axis, hard and soft) live in the workspace and are cleared by `{P}_reset()`. `toolbox export
 --verify` replays the recorded states through both and counts the SQP attempts of the tilt steps in
-`verify/report.json` (`nonlinear_attempts`); on the paper configuration the commands are
-bit-identical.
+`verify/report.json` (`nonlinear_attempts`); on the paper configuration (N = 16, 1000+ states) the
+commands were measured bit-identical (max difference 0), against the tolerance 1e-8 of the linear
+export.
 """
         if nonlinear
         else ""

@@ -10,6 +10,10 @@
    the C step (through :mod:`ctypes`), both reset at the start of each recording, get the same
    measured state at each step; their supervisor decisions (state, axis, transitions, impact
    prediction, QP status, fallback) must be identical and their commands within a tolerance.
+   With ``tilt.model: nonlinear`` the replay goes through the nonlinear tilt MPC's warm-started
+   real-time iterations, its cold starts and its fallbacks exactly as the closed loop did (both sides
+   keep their warm starts from step to step); :class:`Comparison` counts the tilt steps, their
+   fallbacks and the SQP attempts Python made (``nonlinear_attempts``).
 
 Frames and units: as :mod:`toolbox.export.cabi` (SI, world frame).
 """
