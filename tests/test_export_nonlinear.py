@@ -8,8 +8,8 @@ evaluates them, the C is generated from them), so the commands are compared to t
 
 All slow (``-m slow``): a short-horizon export (N = 6) built by its Makefile at -O2 with
 ``-Wall -Wextra -Werror`` and compared on the medium push, a turning run and a stressed copy (every
-fallback of the tilt MPC); and ``toolbox export --verify`` of ``configs/controllers/paper_nonlinear.yaml``
-(N = 16, ≥ 1000 states).
+fallback of the tilt MPC); and the ``--verify`` comparison of
+``configs/controllers/paper_nonlinear.yaml`` (N = 16, ≥ 1000 states).
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ import shutil
 import pytest
 import yaml
 
-from toolbox.cli import main
 from toolbox.export import export_controller
 from toolbox.export.cabi import ExportedLibrary
 from toolbox.export.codegen import MANIFEST
@@ -30,7 +29,9 @@ from toolbox.export.verify import (
     record_scenarios,
     run_make,
     stress_recording,
+    tilt_stress_recording,
     turning_scenario,
+    verify_export,
 )
 from toolbox.mpc.tilt_nonlinear import NonlinearTiltMpc
 
@@ -92,6 +93,7 @@ def test_nonlinear_c_step_matches_the_python_step_through_rti_and_fallbacks(shor
     rc, ctrl = prep.robot_config, prep.controller_config
     recs = record_scenarios([example_scenario(rc, ctrl), turning_scenario(rc, ctrl)], rc, ctrl, prep.mpcs)
     recs.append(stress_recording(recs[0], prep.robot))
+    recs.append(tilt_stress_recording(recs[0], prep.robot, ctrl, prep.mpcs))
     cmp = compare(lib, prep.robot, ctrl, prep.mpcs, recs)
     print("\nnonlinear export N = 6:", json.dumps(cmp.summary(), default=str))
     assert cmp.decisions_identical, cmp.first_mismatches
@@ -105,25 +107,17 @@ def test_nonlinear_c_step_matches_the_python_step_through_rti_and_fallbacks(shor
 
 @pytest.mark.slow
 @needs_cc
-def test_paper_nonlinear_export_verifies(tmp_path, capsys):
+def test_paper_nonlinear_export_verifies(tmp_path):
+    """``--verify`` of the shipped nonlinear config (N = 16): the shipped scenarios, a turning run and
+    a stressed copy of the medium push, ≥ 1000 states. The generated files are built at -O0 here (a
+    full -O2 build of N = 16 takes tens of minutes on two cores; -ffp-contract=off keeps the
+    arithmetic the same)."""
     out = tmp_path / "export"
-    rc = main(
-        [
-            "export",
-            "--robot",
-            str(ROBOT_YAML),
-            "--controller",
-            str(NONLINEAR_YAML),
-            "--out",
-            str(out),
-            "--verify",
-        ]
-    )
-    stdout = capsys.readouterr().out
-    print(stdout)
-    assert rc == 0 and "verify: OK" in stdout
-    report = json.loads((out / "verify" / "report.json").read_text())
-    assert report["ok"] and report["decisions_identical"] and report["n_states"] >= 1000
-    assert report["max_number_difference"] <= TOLERANCE
-    assert report["tilt_steps"] > 50 and report["nonlinear_attempts"]
-    assert {"none", "soft", "previous_plan"} <= set(report["tilt_fallbacks"])
+    _, prep = export_controller(ROBOT_YAML, NONLINEAR_YAML, out, example=False)
+    report = verify_export(out, prep, tolerance=TOLERANCE, make_variables={"CASADI_OPT": "-O0"})
+    c = report.comparison
+    print("\npaper_nonlinear --verify:", json.dumps(report.summary(), default=str))
+    assert report.ok and c.decisions_identical, c.first_mismatches
+    assert c.n_states >= 1000 and c.max_number_difference <= TOLERANCE
+    assert c.tilt_steps > 50 and c.nonlinear_attempts
+    assert {"none", "soft", "previous_plan"} <= set(c.tilt_fallbacks)

@@ -39,7 +39,7 @@ from ..plants.base import PlantState
 from ..robot import Robot
 from ..runner import run_scenario
 from ..scenario import Scenario, ScenarioSpec, load_scenario
-from ..supervisor import NO_TILT
+from ..supervisor import NO_TILT, TILT
 from .cabi import (
     AXIS_CODES,
     FALLBACK_CODES,
@@ -230,6 +230,39 @@ def stress_recording(base: Recording, robot: Robot) -> Recording:
             )
         )
     return Recording(f"{base.name}_stressed", states, base.references, base.yaw_rate_reference, None)
+
+
+def tilt_stress_recording(
+    base: Recording, robot: Robot, ctrl: ControllerConfig, mpcs: MpcSet
+) -> Recording | None:
+    """``base`` with the steps the Python controller spends in the tilt state perturbed, so that the
+    tilt MPC's whole chain occurs there (with a nonlinear tilt MPC: its warm-started real-time
+    iterations, cold restarts after a rejected iterate, the soft NLP warm and cold, the previous plan
+    and zero jerks). Over the tilt steps, in order, repeating: both CoMs too fast (hard and soft
+    infeasible: zero jerk the first time, then the previous plan), too fast again, as recorded, the
+    upper body out of reach twice (soft), as recorded twice. The tilt angles are unchanged, so the
+    supervisor goes through the same states. None if ``base`` has fewer than two tilt steps."""
+    rows = python_replay(robot, ctrl, base, mpcs)
+    tilt = [k for k, r in enumerate(rows) if r["state"] == STATE_CODES[TILT]]
+    if len(tilt) < 2:
+        return None
+    vmax = robot.limits.base_velocity
+    reach = robot.config.limits.upper_body_reach[0]
+    pattern = ("fast", "fast", "", "reach", "reach", "", "")
+    kinds = {k: pattern[i % len(pattern)] for i, k in enumerate(tilt)}
+    states = []
+    for k, s in enumerate(base.states):
+        b, c = s.b.copy(), s.c.copy()
+        if kinds.get(k) == "fast":
+            b[0, 1] = c[0, 1] = 1.5 * vmax
+        elif kinds.get(k) == "reach":
+            c[0, 0] = b[0, 0] + 3.0 * reach
+        states.append(
+            PlantState(
+                s.t, b, c, s.yaw, s.yaw_rate, s.tilt_axis, s.psi, s.psi_dot, s.psi_ddot, fallen=s.fallen
+            )
+        )
+    return Recording(f"{base.name}_tilt_stressed", states, base.references, base.yaw_rate_reference, None)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -434,7 +467,7 @@ def compare(
     """Replay ``recordings`` through the Python controller and the C library in lockstep."""
     from ..mpc.plan import FALLBACKS
     from ..mpc.tilt_nonlinear import NonlinearTiltMpc
-    from ..supervisor import STATES, TILT
+    from ..supervisor import STATES
 
     cmp = Comparison()
     inp = lib.input
@@ -605,8 +638,9 @@ class VerifyReport:
 def verification_recordings(
     prep, scenario_folder: str | Path | None = None, progress=None
 ) -> tuple[list[Recording], list[str]]:
-    """The recordings of a verification: the shipped scenarios, a turning run and a stressed copy of
-    the medium push (see :func:`stress_recording`); also the scenario files that failed to load."""
+    """The recordings of a verification: the shipped scenarios, a turning run and two stressed copies
+    of the medium push (:func:`stress_recording`, :func:`tilt_stress_recording`); also the scenario
+    files that failed to load."""
     from ..exceptions import ConfigError
 
     folder = Path(scenario_folder) if scenario_folder is not None else SCENARIOS
@@ -620,6 +654,9 @@ def verification_recordings(
     recs = record_scenarios(scenarios, prep.robot_config, prep.controller_config, prep.mpcs, progress)
     base = next((r for r in recs if r.name == "medium_push"), recs[0])
     recs.append(stress_recording(base, prep.robot))
+    tilted = tilt_stress_recording(base, prep.robot, prep.controller_config, prep.mpcs)
+    if tilted is not None:
+        recs.append(tilted)
     return recs, skipped
 
 

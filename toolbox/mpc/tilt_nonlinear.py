@@ -394,9 +394,10 @@ def sqp_functions(nlp: _Nlp, ctrl: ControllerConfig, backend: str) -> tuple[ca.F
     the linear constraints and the bounds as they are, the Hessian ``nlp.hess_gn`` (or the
     Lagrangian's, ``hess_exact``, shifted by ``margin − λ_min`` on its diagonal when its Gershgorin
     lower bound ``λ_min`` is below ``margin = ½ w₃``: CasADi's 'regularize'); the QP's multipliers
-    are the new ones (``sqpmethod``'s full step). The QP is solved by the conic plugin ``backend``;
-    the evaluation fails (non-zero return) exactly when it did not report success, its exit flag
-    is then in the statistics (Python) or in the conic's memory (C).
+    are the new ones (``sqpmethod``'s full step). The QP is solved by the conic plugin ``backend``.
+    A QP that did not succeed (DAQP's exit flag not EXIT_OPTIMAL) shows in the statistics in Python
+    (``success`` False, the flag in ``return_status``; the evaluation returns 0) and as a non-zero
+    return in the generated C (the flag in the conic's memory).
     """
     n_x, n_g, n_p = nlp.n_x, nlp.n_g, int(nlp.p.numel())
     x, lam_x = ca.MX.sym("x", n_x), ca.MX.sym("lam_x", n_x)
@@ -508,19 +509,23 @@ class _Sqp:
         self._out = {"x": np.zeros(n_x), "lam_x": np.zeros(n_x), "lam_g": np.zeros(n_g), "g": self._g}
         self.stats = SqpStats()
 
-    def _qp_status(self) -> str:
-        """The status of the QP of the last failed iteration, from the conic's statistics."""
+    def _qp_failed(self) -> tuple[bool, str]:
+        """Whether the QP of the last iteration failed, and its status, from the conic's statistics:
+        CasADi's Python runtime returns 0 for a failed QP (``error_on_fail`` off) and reports it in
+        ``success``; the generated C returns non-zero (the C side tests that)."""
         try:
             stats = self._it_buffer.stats()
         except RuntimeError:
             stats = {}
+        if self._it_buffer.ret() == 0 and stats.get("success", False):
+            return False, "optimal"
         code = stats.get("return_status", 0)
         if self.backend == "daqp":
             status = _DAQP_EXIT.get(int(code), "failed") if isinstance(code, int | float) else "failed"
         else:
             low = str(code).lower()
             status = "infeasible" if "infeasib" in low else "max_iterations" if "nwsr" in low else "failed"
-        return "failed" if status == "optimal" else status
+        return True, "failed" if status == "optimal" else status
 
     def solve(
         self, p: np.ndarray, x0: np.ndarray, lam_x0: np.ndarray, lam_g0: np.ndarray
@@ -548,8 +553,8 @@ class _Sqp:
                     qp_failed = False
                     if k < self.iterations:
                         self._evaluate()
-                        if self._it_buffer.ret() != 0:
-                            qp_failed, qp_status = True, self._qp_status()
+                        qp_failed, qp_status = self._qp_failed()
+                        if qp_failed:
                             self._check()
                     else:
                         self._check()
@@ -568,7 +573,6 @@ class _Sqp:
                     for key in ("x", "lam_x", "lam_g"):
                         inp[key][:] = nxt[key]
                     k += 1
-                    qp_status = "optimal"
         except RuntimeError as exc:  # a Function raising (not expected with DAQP): a failure
             text = str(exc).strip()
             message = text.splitlines()[-1] if text else "error"
