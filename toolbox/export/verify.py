@@ -638,9 +638,9 @@ class VerifyReport:
 def verification_recordings(
     prep, scenario_folder: str | Path | None = None, progress=None
 ) -> tuple[list[Recording], list[str]]:
-    """The recordings of a verification: the shipped scenarios, a turning run and two stressed copies
-    of the medium push (:func:`stress_recording`, :func:`tilt_stress_recording`); also the scenario
-    files that failed to load."""
+    """The recordings of a verification: the shipped scenarios, a turning run and a stressed copy of
+    the medium push (:func:`stress_recording`; with a nonlinear tilt MPC also
+    :func:`tilt_stress_recording`); also the scenario files that failed to load."""
     from ..exceptions import ConfigError
 
     folder = Path(scenario_folder) if scenario_folder is not None else SCENARIOS
@@ -654,9 +654,12 @@ def verification_recordings(
     recs = record_scenarios(scenarios, prep.robot_config, prep.controller_config, prep.mpcs, progress)
     base = next((r for r in recs if r.name == "medium_push"), recs[0])
     recs.append(stress_recording(base, prep.robot))
-    tilted = tilt_stress_recording(base, prep.robot, prep.controller_config, prep.mpcs)
-    if tilted is not None:
-        recs.append(tilted)
+    if prep.controller_config.tilt.model == "nonlinear":
+        # not for the linear tilt MPC: these states make DAQP (libdaqpstat.a of the casadi wheel)
+        # read 8 bytes past its workspace in update_LDL_remove (valgrind), results unaffected
+        tilted = tilt_stress_recording(base, prep.robot, prep.controller_config, prep.mpcs)
+        if tilted is not None:
+            recs.append(tilted)
     return recs, skipped
 
 
