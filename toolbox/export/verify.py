@@ -10,6 +10,10 @@
    the C step (through :mod:`ctypes`), both reset at the start of each recording, get the same
    measured state at each step; their supervisor decisions (state, axis, transitions, impact
    prediction, QP status, fallback) must be identical and their commands within a tolerance.
+   With ``tilt.model: nonlinear`` the replay goes through the nonlinear tilt MPC's warm-started
+   real-time iterations, its cold starts and its fallbacks exactly as the closed loop did (both sides
+   keep their warm starts from step to step); :class:`Comparison` counts the tilt steps, their
+   fallbacks and the SQP attempts Python made (``nonlinear_attempts``).
 
 Frames and units: as :mod:`toolbox.export.cabi` (SI, world frame).
 """
@@ -35,7 +39,7 @@ from ..plants.base import PlantState
 from ..robot import Robot
 from ..runner import run_scenario
 from ..scenario import Scenario, ScenarioSpec, load_scenario
-from ..supervisor import NO_TILT
+from ..supervisor import NO_TILT, TILT
 from .cabi import (
     AXIS_CODES,
     FALLBACK_CODES,
@@ -228,6 +232,39 @@ def stress_recording(base: Recording, robot: Robot) -> Recording:
     return Recording(f"{base.name}_stressed", states, base.references, base.yaw_rate_reference, None)
 
 
+def tilt_stress_recording(
+    base: Recording, robot: Robot, ctrl: ControllerConfig, mpcs: MpcSet
+) -> Recording | None:
+    """``base`` with the steps the Python controller spends in the tilt state perturbed, so that the
+    tilt MPC's whole chain occurs there (with a nonlinear tilt MPC: its warm-started real-time
+    iterations, cold restarts after a rejected iterate, the soft NLP warm and cold, the previous plan
+    and zero jerks). Over the tilt steps, in order, repeating: both CoMs too fast (hard and soft
+    infeasible: zero jerk the first time, then the previous plan), too fast again, as recorded, the
+    upper body out of reach twice (soft), as recorded twice. The tilt angles are unchanged, so the
+    supervisor goes through the same states. None if ``base`` has fewer than two tilt steps."""
+    rows = python_replay(robot, ctrl, base, mpcs)
+    tilt = [k for k, r in enumerate(rows) if r["state"] == STATE_CODES[TILT]]
+    if len(tilt) < 2:
+        return None
+    vmax = robot.limits.base_velocity
+    reach = robot.config.limits.upper_body_reach[0]
+    pattern = ("fast", "fast", "", "reach", "reach", "", "")
+    kinds = {k: pattern[i % len(pattern)] for i, k in enumerate(tilt)}
+    states = []
+    for k, s in enumerate(base.states):
+        b, c = s.b.copy(), s.c.copy()
+        if kinds.get(k) == "fast":
+            b[0, 1] = c[0, 1] = 1.5 * vmax
+        elif kinds.get(k) == "reach":
+            c[0, 0] = b[0, 0] + 3.0 * reach
+        states.append(
+            PlantState(
+                s.t, b, c, s.yaw, s.yaw_rate, s.tilt_axis, s.psi, s.psi_dot, s.psi_ddot, fallen=s.fallen
+            )
+        )
+    return Recording(f"{base.name}_tilt_stressed", states, base.references, base.yaw_rate_reference, None)
+
+
 # --------------------------------------------------------------------------------------------------
 # Output rows (one per step) from the Python controller and from the C library
 # --------------------------------------------------------------------------------------------------
@@ -369,6 +406,12 @@ class Comparison:
         replay_reproduces_log: largest |replayed − logged| base velocity command of the recordings made
             with the export's configuration (0 when the replay reproduces the closed loop), or None.
         per_recording: name → number of steps.
+        tilt_steps: steps that ended in the tilt state (the tilt MPC solved).
+        tilt_fallbacks: fallback → number of those steps that used it.
+        tilt_max_command_difference: largest |C − Python| of a command over those steps.
+        nonlinear_attempts: for a nonlinear tilt MPC (``tilt.model: nonlinear``), the sequence of SQP
+            attempts Python made at a tilt step (``NonlinearTiltMpc.attempts``, e.g. 'hard warm optimal'
+            for an accepted real-time iteration) → number of steps; empty for the linear one.
     """
 
     n_states: int = 0
@@ -380,6 +423,10 @@ class Comparison:
     fallbacks: dict[str, int] = field(default_factory=dict)
     replay_reproduces_log: float | None = None
     per_recording: dict[str, int] = field(default_factory=dict)
+    tilt_steps: int = 0
+    tilt_fallbacks: dict[str, int] = field(default_factory=dict)
+    tilt_max_command_difference: float = 0.0
+    nonlinear_attempts: dict[str, int] = field(default_factory=dict)
     python_rows: list[dict[str, Any]] = field(default_factory=list, repr=False)
 
     def ok(self, tolerance: float) -> bool:
@@ -395,6 +442,10 @@ class Comparison:
             "fallbacks": self.fallbacks,
             "replay_reproduces_log": self.replay_reproduces_log,
             "recordings": self.per_recording,
+            "tilt_steps": self.tilt_steps,
+            "tilt_fallbacks": self.tilt_fallbacks,
+            "tilt_max_command_difference": _json_number(self.tilt_max_command_difference),
+            "nonlinear_attempts": self.nonlinear_attempts,
             "first_mismatches": self.first_mismatches,
         }
 
@@ -415,6 +466,7 @@ def compare(
 ) -> Comparison:
     """Replay ``recordings`` through the Python controller and the C library in lockstep."""
     from ..mpc.plan import FALLBACKS
+    from ..mpc.tilt_nonlinear import NonlinearTiltMpc
     from ..supervisor import STATES
 
     cmp = Comparison()
@@ -458,11 +510,21 @@ def compare(
             fb = "no_plan" if py["fallback"] < 0 else FALLBACKS[py["fallback"]]
             cmp.fallbacks[fb] = cmp.fallbacks.get(fb, 0) + 1
             bad = [c for c in DECISION_COLUMNS if py[c] != cr[c]]
+            tilting = out.state == TILT
             for c in NUMBER_COLUMNS:
                 d = _close(py[c], cr[c])
                 cmp.max_number_difference = max(cmp.max_number_difference, d)
                 if c in COMMAND_COLUMNS:
                     cmp.max_command_difference = max(cmp.max_command_difference, d)
+                    if tilting:
+                        cmp.tilt_max_command_difference = max(cmp.tilt_max_command_difference, d)
+            if tilting:
+                cmp.tilt_steps += 1
+                cmp.tilt_fallbacks[fb] = cmp.tilt_fallbacks.get(fb, 0) + 1
+                mpc = mpcs[("tilt", out.axis)]
+                if isinstance(mpc, NonlinearTiltMpc):
+                    key = ", ".join(" ".join(a) for a in mpc.attempts)
+                    cmp.nonlinear_attempts[key] = cmp.nonlinear_attempts.get(key, 0) + 1
             if bad:
                 cmp.decisions_identical = False
                 if len(cmp.first_mismatches) < 10:
@@ -577,7 +639,8 @@ def verification_recordings(
     prep, scenario_folder: str | Path | None = None, progress=None
 ) -> tuple[list[Recording], list[str]]:
     """The recordings of a verification: the shipped scenarios, a turning run and a stressed copy of
-    the medium push (see :func:`stress_recording`); also the scenario files that failed to load."""
+    the medium push (:func:`stress_recording`; with a nonlinear tilt MPC also
+    :func:`tilt_stress_recording`); also the scenario files that failed to load."""
     from ..exceptions import ConfigError
 
     folder = Path(scenario_folder) if scenario_folder is not None else SCENARIOS
@@ -591,6 +654,12 @@ def verification_recordings(
     recs = record_scenarios(scenarios, prep.robot_config, prep.controller_config, prep.mpcs, progress)
     base = next((r for r in recs if r.name == "medium_push"), recs[0])
     recs.append(stress_recording(base, prep.robot))
+    if prep.controller_config.tilt.model == "nonlinear":
+        # not for the linear tilt MPC: these states make DAQP (libdaqpstat.a of the casadi wheel)
+        # read 8 bytes past its workspace in update_LDL_remove (valgrind), results unaffected
+        tilted = tilt_stress_recording(base, prep.robot, prep.controller_config, prep.mpcs)
+        if tilted is not None:
+            recs.append(tilted)
     return recs, skipped
 
 
