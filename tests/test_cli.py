@@ -107,3 +107,44 @@ def test_unknown_mode_is_rejected_by_the_console_script():
     assert (
         proc.returncode == 2 and "invalid choice: 'hover'" in proc.stderr and "Traceback" not in proc.stderr
     )
+
+
+def test_plan_follows_the_tilt_model_of_the_controller(capsys, robot):
+    """With ``tilt.model: nonlinear`` the tilt plan is the nonlinear MPC's (same jerks as solving it
+    directly), and it differs from the linear MPC's on a large tilt."""
+    import numpy as np
+
+    from toolbox.config import load_controller
+    from toolbox.mpc.state import state_from_json
+    from toolbox.mpc.tilt_nonlinear import NonlinearTiltMpc
+
+    nonlinear_yaml = CONTROLLER_YAML.with_name("paper_nonlinear.yaml")
+    state = {**STATE, "psi": [0.25, 0.8, 0.0]}
+    rc = main(
+        [
+            "plan",
+            "--robot",
+            str(ROBOT_YAML),
+            "--controller",
+            str(nonlinear_yaml),
+            "--mode",
+            "tilt",
+            "--axis",
+            "front",
+            "--state",
+            json.dumps(state),
+            "--json",
+        ]
+    )
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    d = json.loads(out)
+    assert d["solver"].startswith("sqp_")
+    direct = NonlinearTiltMpc(robot, load_controller(nonlinear_yaml), "front").solve(
+        state_from_json(state)[0]
+    )
+    assert np.allclose(d["jerk_b"], direct.trajectories["jerk_b"], rtol=0, atol=1e-9)
+    rc, out, _ = _plan(capsys, "--mode", "tilt", "--axis", "front", state=state)
+    linear = json.loads(out)
+    assert linear["solver"] == "daqp"
+    assert np.max(np.abs(np.array(linear["psi"]) - np.array(d["psi"]))) > 1e-3

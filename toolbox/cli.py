@@ -40,7 +40,7 @@ def _load_state_arg(text: str):
 
 def cmd_plan(args: argparse.Namespace) -> int:
     from .config import load_controller, load_robot
-    from .mpc.solve_mpc import build_mpc
+    from .controller import build_mode_mpc
     from .mpc.state import state_from_json
     from .robot import Robot
 
@@ -52,7 +52,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise ToolboxError("--axis applies to modes tilt and landing only")
     state, refs = state_from_json(_load_state_arg(args.state))
     try:
-        mpc = build_mpc(robot, ctrl, args.mode, args.axis, args.backend)
+        mpc = build_mode_mpc(robot, ctrl, args.mode, args.axis, args.backend)
     except ValueError as exc:  # e.g. a (N, T) pair refused by the prediction layer
         raise ToolboxError(str(exc)) from None
     plan = mpc.solve(state, refs)

@@ -89,17 +89,26 @@ def build_mpcs(robot: Robot, config: ControllerConfig, backend: str | None = Non
     With ``config.tilt.model == 'nonlinear'`` the tilt MPCs are
     :class:`~toolbox.mpc.tilt_nonlinear.NonlinearTiltMpc` (same interface, solved by SQP).
     """
-    from .mpc.tilt_nonlinear import build_nonlinear_tilt_mpc
-
-    mpcs: MpcSet = {("no_tilt", None): build_mpc(robot, config, "no_tilt", backend=backend)}
+    mpcs: MpcSet = {("no_tilt", None): build_mode_mpc(robot, config, "no_tilt", None, backend)}
     if config.supervisor.enabled:
         for axis in AXIS_NAMES:
-            if config.tilt.model == "nonlinear":
-                mpcs[("tilt", axis)] = build_nonlinear_tilt_mpc(robot, config, axis, backend)
-            else:
-                mpcs[("tilt", axis)] = build_mpc(robot, config, "tilt", axis, backend)
-            mpcs[("landing", axis)] = build_mpc(robot, config, "landing", axis, backend)
+            mpcs[("tilt", axis)] = build_mode_mpc(robot, config, "tilt", axis, backend)
+            mpcs[("landing", axis)] = build_mode_mpc(robot, config, "landing", axis, backend)
     return mpcs
+
+
+def build_mode_mpc(
+    robot: Robot, config: ControllerConfig, mode: str, axis: str | None, backend: str | None = None
+) -> Mpc:
+    """The MPC of one mode as the controller builds it: the tilt MPC follows ``config.tilt.model``
+    (:class:`~toolbox.mpc.tilt_nonlinear.NonlinearTiltMpc` for 'nonlinear', same interface)."""
+    if mode == "tilt" and config.tilt.model == "nonlinear":
+        from .mpc.tilt_nonlinear import build_nonlinear_tilt_mpc
+
+        if axis is None:
+            raise ValueError("axis must be one of ['front', 'left', 'right'] for mode 'tilt', got None")
+        return build_nonlinear_tilt_mpc(robot, config, axis, backend)
+    return build_mpc(robot, config, mode, axis, backend)
 
 
 class Controller:

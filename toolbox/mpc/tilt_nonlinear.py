@@ -930,7 +930,7 @@ def build_nonlinear_tilt_mpc(
     backend = backend or ctrl.solver.backend
     if backend not in QP_BACKENDS:
         raise ValueError(
-            f"tilt.model 'nonlinear' solves its QPs with one of {list(QP_BACKENDS)} (CasADi's sqpmethod), "
+            f"tilt.model 'nonlinear' solves the QPs of its SQP with one of {list(QP_BACKENDS)}, "
             f"got backend {backend!r}"
         )
     return NonlinearTiltMpc(robot, ctrl, axis, backend)
