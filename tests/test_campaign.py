@@ -222,3 +222,30 @@ def test_fig8_report_names_the_rows_lost_at_the_velocity_limit():
     assert any("below_limit" in n and "not recovered" in n and "velocity limit" not in n for n in notes)
     assert not any("fine" in n for n in notes)
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend,least", [("reduced", 9), ("pybullet", 8)])
+def test_fig8_campaign_recovers_the_paper_rows(tmp_path, backend, least):
+    """The shipped Fig. 8 campaign, end to end: forces calibrated, rows run, report written. Every row
+    recovers on the reduced plant; on PyBullet all but strong_2 (the base reaches its velocity limit,
+    see README) — a guard against losing rows. Recovered rows land within ψ̇_lim + 0.05 and the weak
+    rows end within 0.1 m of where they started."""
+    import numpy as np
+
+    from toolbox.campaign import run_campaign
+
+    path = ROOT / "scenarios" / "fig8.yaml"
+    sc = load_scenario(path)
+    out = tmp_path / "fig8"
+    rows = run_campaign(sc.data, path, sc.spec.campaign, out, backend, progress=False)
+    assert (out / "report.md").is_file() and (out / "report.png").is_file()
+    assert len(rows) == 9 and all(r["calibration"]["converged"] for r in rows)
+    recovered = [r for r in rows if r["recovered"]]
+    assert len(recovered) >= least, [r["run"] for r in rows if not r["recovered"]]
+    for r in recovered:
+        assert abs(r["psi_dot_impact"]) <= r["psi_dot_impact_limit"] + 0.05, r["run"]
+    for r in rows:
+        if r["run"].startswith("weak"):
+            log = np.load(out / "runs" / r["run"] / "log.npz")
+            assert np.linalg.norm(log["b"][-1, :, 0] - log["b"][0, :, 0]) < 0.1, r["run"]
