@@ -90,3 +90,31 @@ def test_compare_on_a_campaign_with_variants_writes_one_report_with_both_loops(t
     assert "| linear |" in md and "## Closed loop" in md
     assert "| full | 1 | 1 (100 %)" in md and "| baseline | 1 | 0 (0 %)" in md  # 100 N: recovered vs fell
     assert paths["html"].read_text().count("data:image/png;base64,") == 3
+
+
+def test_model_difference_by_initial_tilt(medium_result, paper_mpcs, tmp_path):
+    """The table by ψ₀ (weak and medium pushes on the reduced plant): windows counted in the bin of their
+    ψ₀, and the models' difference is the linear model's error there (the exact model is the truth, to
+    1e-4)."""
+    from toolbox.compare import PSI0_BINS
+
+    robot, medium, _ = medium_result
+    runs = {}
+    for name, run in (("medium", medium), ("weak", None)):
+        sc = load_scenario(SCENARIOS / f"{name}_push.yaml")
+        if run is None:
+            run = run_scenario(sc, backend="reduced", mpcs=paper_mpcs, fine_substeps=10)
+        pushes = [Push(tuple(p.force), p.height, p.start, p.duration, p.profile) for p in sc.spec.pushes]
+        runs[name] = (run.fine_log, pushes)
+    result = compare_logs(robot, runs, horizon=0.3)
+    bins = summarize_comparison(result)["by_psi0"]
+    psi0 = np.array([w["psi0"] for w in result["windows"]])
+    edges = [lo for lo, _ in PSI0_BINS[1:]]
+    counts = np.bincount(np.digitize(psi0, edges), minlength=len(PSI0_BINS))
+    assert [b["windows"] for b in bins] == counts.tolist()
+    assert bins[0]["windows"] >= 1 and bins[1]["windows"] >= 3
+    for b in bins[:2]:
+        assert abs(b["linear_minus_exact"]["median"] - b["linear"]["median"]) < 1e-4
+        assert b["linear"]["median"] > 1e-3  # the linearisation shows at both tilts
+    md = write_comparison(result, tmp_path, "medium", "reduced")["report"].read_text()
+    assert "| 0.1 – 0.2 |" in md and "linear − exact" in md

@@ -278,6 +278,10 @@ def _stats(values: list[float]) -> dict[str, float | None]:
     }
 
 
+PSI0_BINS: tuple[tuple[float, float], ...] = ((0.0, 0.1), (0.1, 0.2), (0.2, 0.3), (0.3, math.inf))
+"""Initial-tilt bins (rad) of the comparison table by ψ₀; the last holds the paper's largest tilts."""
+
+
 def summarize_comparison(result: dict[str, Any]) -> dict[str, Any]:
     """Error statistics per model and per estimator, and by initial tilt (ψ₀ < 0.1 rad, ≥ 0.1 rad)."""
     rows = result["windows"]
@@ -293,6 +297,21 @@ def summarize_comparison(result: dict[str, Any]) -> dict[str, Any]:
         ):
             m[f"psi_end_{label}"] = _stats([r[f"{model}_psi_err_end"] for r in rows if sel(r)])
         out["models"][model] = m
+    # by initial tilt: each model's error against the truth and the two models' difference (linear −
+    # exact = the difference of their errors, same truth) after the horizon
+    out["by_psi0"] = []
+    for lo, hi in PSI0_BINS:
+        sel = [r for r in rows if lo <= r["psi0"] < hi]
+        out["by_psi0"].append(
+            {
+                "psi0_from": lo,
+                "psi0_to": None if math.isinf(hi) else hi,  # None: no upper bound (JSON has no inf)
+                "windows": len(sel),
+                "linear": _stats([r["linear_psi_err_end"] for r in sel]),
+                "exact": _stats([r["exact_psi_err_end"] for r in sel]),
+                "linear_minus_exact": _stats([r["linear_psi_err_end"] - r["exact_psi_err_end"] for r in sel]),
+            }
+        )
     imp = result["impacts"]
     out["impacts"] = {"n": len(imp)}
     for kind in ("paper", "exact_rotation"):
@@ -388,6 +407,20 @@ def write_comparison(result: dict[str, Any], out: Path, title: str, backend: str
             f"{_fmt(s['psi_dot_end']['p90'])} | {_fmt(s['psi_end_psi0_below_0.1']['median'])} | "
             f"{_fmt(s['psi_end_psi0_from_0.1']['median'])} |"
         )
+    lines += [
+        "",
+        f"By initial tilt: median abs ψ error after {summary['horizon_s']:g} s of each model, and median "
+        "abs difference between the two models' predictions (same recorded inputs):",
+        "",
+        "| ψ₀ [rad] | windows | linear [rad] | exact [rad] | linear − exact [rad] |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for b in summary["by_psi0"]:
+        hi = "" if b["psi0_to"] is None else f"{b['psi0_to']:g}"
+        lines.append(
+            f"| {b['psi0_from']:g} – {hi} | {b['windows']} | {_fmt(b['linear']['median'])} | "
+            f"{_fmt(b['exact']['median'])} | {_fmt(b['linear_minus_exact']['median'])} |"
+        )
     imp = summary["impacts"]
     lines += [
         "",
@@ -437,6 +470,13 @@ def _conclusions(s: dict[str, Any]) -> list[str]:
                 f"- {model}: median error {_fmt(lo['median'])} rad from ψ₀ < 0.1 rad ({lo['n']} windows), "
                 f"{_fmt(hi['median'])} rad from ψ₀ ≥ 0.1 rad ({hi['n']} windows)."
             )
+    top = s["by_psi0"][-1] if s.get("by_psi0") else None
+    if top and top["windows"]:
+        out.append(
+            f"- From ψ₀ ≥ {top['psi0_from']:g} rad (the paper's largest tilts, {top['windows']} windows) "
+            f"the two models' predictions after {s['horizon_s']:g} s differ by "
+            f"{_fmt(top['linear_minus_exact']['median'])} rad (median)."
+        )
     imp = s["impacts"]
     for kind in ("paper", "exact_rotation"):
         if imp[kind]["median"] is not None:
