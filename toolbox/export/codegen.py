@@ -361,6 +361,44 @@ def _generate(functions: list[ca.Function], name: str, folder: Path) -> tuple[Pa
     return folder / f"{name}.c", folder / f"{name}.h"
 
 
+
+def _outputs_wrapper(
+    root: Path,
+    gen: Path,
+    P: str,
+    tag: str,
+    outputs: ca.Function,
+    mpc_name: str,
+    sizes: dict,
+    wrappers: list,
+    prototypes: list,
+    what: str,
+    used_for: str,
+    extra_res: str,
+) -> str:
+    """Generate an MPC's outputs Function (x, p) → trajectories and its C wrapper; returns the entry
+    point's name (its prototype, the wrapper file and the generated sizes are added to the lists)."""
+    name = f"{P}_out_{tag}"
+    _, h_file = _generate([outputs], name, gen)
+    sizes.update(_sizes(h_file))
+    entry = f"{P}_casadi_{tag}_outputs"
+    wrappers.append({"file": f"src/casadi/{name}_wrap.c", "gen": name})
+    (root / wrappers[-1]["file"]).write_text(
+        render(
+            "out_wrap.c.in",
+            P=P,
+            entry=entry,
+            function_name=outputs.name(),
+            gen=name,
+            mpc_name=mpc_name,
+            what=what,
+            used_for=used_for,
+            extra_res=extra_res,
+        )
+    )
+    prototypes.append(f"int {entry}(const double* x, const double* p, double* traj, {P}_workspace* ws);")
+    return entry
+
 def _sizes(header: Path) -> dict[str, dict[str, int]]:
     """``{function: {ARG, RES, IW, W}}`` from a generated header's ``*_SZ_*`` macros."""
     out: dict[str, dict[str, int]] = {}
@@ -476,25 +514,12 @@ def _generate_nonlinear(
         if iteration.nnz_out(4) != len(tilt_nonlinear.KKT_OUTPUTS):
             raise RuntimeError(f"{e.tag}: unexpected kkt size {iteration.nnz_out(4)}")
         nlps.append(f"{{{iteration.nnz_in(0)}, {iteration.nnz_in(2)}, {entry}_iteration, {entry}_check}}")
-    name = f"{P}_out_{e.tag}"
-    c_file, h_file = _generate([e.outputs], name, gen)
-    sizes.update(_sizes(h_file))
-    out_entry = f"{P}_casadi_{e.tag}_outputs"
-    wrappers.append({"file": f"src/casadi/{name}_wrap.c", "gen": name})
-    (root / wrappers[-1]["file"]).write_text(
-        render(
-            "out_wrap.c.in",
-            P=P,
-            entry=out_entry,
-            function_name=e.outputs.name(),
-            gen=name,
-            mpc_name=e.name,
-            what="NonlinearTiltMpc._outputs, the plan by forward simulation",
-            used_for="for every plan of the nonlinear tilt MPC",
-            extra_res="    ws->res[1] = 0;   /* the violation: not needed */\n",
-        )
+    out_entry = _outputs_wrapper(
+        root, gen, P, e.tag, e.outputs, e.name, sizes, wrappers, prototypes,
+        what="NonlinearTiltMpc._outputs, the plan by forward simulation",
+        used_for="for every plan of the nonlinear tilt MPC",
+        extra_res="    ws->res[1] = 0;   /* the violation: not needed */\n",
     )
-    prototypes.append(f"int {out_entry}(const double* x, const double* p, double* traj, {P}_workspace* ws);")
     sl = m._output_slices
     jb, jc = sl["jerk_b"].start, sl["jerk_c"].start
     table_rows.append(
@@ -615,26 +640,12 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
                 f"int {entry}(const double* p, double* x, double* traj, double* violation, "
                 f"{P}_workspace* ws, int* exitflag);"
             )
-        name = f"{P}_out_{e.tag}"
-        c_file, h_file = _generate([e.outputs], name, gen)
-        sizes.update(_sizes(h_file))
-        entry = f"{P}_casadi_{e.tag}_outputs"
-        entries["outputs"] = entry
-        wrappers.append({"file": f"src/casadi/{name}_wrap.c", "gen": name})
-        (root / wrappers[-1]["file"]).write_text(
-            render(
-                "out_wrap.c.in",
-                P=P,
-                entry=entry,
-                function_name=e.outputs.name(),
-                gen=name,
-                mpc_name=m.hard.name,
-                what="CondensedQp.outputs",
-                used_for="used by the previous-plan and zero-jerk fallbacks",
-                extra_res="",
-            )
+        entries["outputs"] = _outputs_wrapper(
+            root, gen, P, e.tag, e.outputs, m.hard.name, sizes, wrappers, prototypes,
+            what="CondensedQp.outputs",
+            used_for="used by the previous-plan and zero-jerk fallbacks",
+            extra_res="",
         )
-        prototypes.append(f"int {entry}(const double* x, const double* p, double* traj, {P}_workspace* ws);")
         soft_slices = m._soft.qp.output_slices  # the soft QP's outputs: the same named trajectories
         if e.soft.nnz_out(1) != e.hard.nnz_out(1) or soft_slices != m.hard.output_slices:
             raise RuntimeError(f"{e.tag}: hard and soft QPs have different output layouts")
