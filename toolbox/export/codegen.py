@@ -361,6 +361,34 @@ def _generate(functions: list[ca.Function], name: str, folder: Path) -> tuple[Pa
     return folder / f"{name}.c", folder / f"{name}.h"
 
 
+def _generate_wrapped(
+    root: Path,
+    gen: Path,
+    name: str,
+    functions: list[ca.Function],
+    template: str,
+    prototype: str,
+    sizes: dict,
+    wrappers: list,
+    prototypes: list,
+    daqp: bool,
+    **values: Any,
+) -> None:
+    """Generate ``functions`` into ``gen/name.c`` and write their C wrapper ``src/casadi/name_wrap.c``
+    from ``template`` (``gen=name`` and, with ``daqp``, ``daqp_mem``: the one DAQP memory of the
+    generated file, are added to ``values``); the generated sizes, the wrapper file and ``prototype``
+    are added to the lists."""
+    c_file, h_file = _generate(functions, name, gen)
+    sizes.update(_sizes(h_file))
+    if daqp:
+        mems = _DAQP_MEM_RE.findall(c_file.read_text())
+        if len(mems) != 1:
+            raise RuntimeError(f"{c_file.name}: expected one DAQP memory, found {mems}")
+        values["daqp_mem"] = mems[0]
+    wrappers.append({"file": f"src/casadi/{name}_wrap.c", "gen": name})
+    (root / wrappers[-1]["file"]).write_text(render(template, gen=name, **values))
+    prototypes.append(prototype)
+
 
 def _outputs_wrapper(
     root: Path,
@@ -378,26 +406,28 @@ def _outputs_wrapper(
 ) -> str:
     """Generate an MPC's outputs Function (x, p) → trajectories and its C wrapper; returns the entry
     point's name (its prototype, the wrapper file and the generated sizes are added to the lists)."""
-    name = f"{P}_out_{tag}"
-    _, h_file = _generate([outputs], name, gen)
-    sizes.update(_sizes(h_file))
     entry = f"{P}_casadi_{tag}_outputs"
-    wrappers.append({"file": f"src/casadi/{name}_wrap.c", "gen": name})
-    (root / wrappers[-1]["file"]).write_text(
-        render(
-            "out_wrap.c.in",
-            P=P,
-            entry=entry,
-            function_name=outputs.name(),
-            gen=name,
-            mpc_name=mpc_name,
-            what=what,
-            used_for=used_for,
-            extra_res=extra_res,
-        )
+    _generate_wrapped(
+        root,
+        gen,
+        f"{P}_out_{tag}",
+        [outputs],
+        "out_wrap.c.in",
+        f"int {entry}(const double* x, const double* p, double* traj, {P}_workspace* ws);",
+        sizes,
+        wrappers,
+        prototypes,
+        daqp=False,
+        P=P,
+        entry=entry,
+        function_name=outputs.name(),
+        mpc_name=mpc_name,
+        what=what,
+        used_for=used_for,
+        extra_res=extra_res,
     )
-    prototypes.append(f"int {entry}(const double* x, const double* p, double* traj, {P}_workspace* ws);")
     return entry
+
 
 def _sizes(header: Path) -> dict[str, dict[str, int]]:
     """``{function: {ARG, RES, IW, W}}`` from a generated header's ``*_SZ_*`` macros."""
@@ -481,31 +511,26 @@ def _generate_nonlinear(
     nlps = []
     for kind in _NL_KINDS:
         iteration, check = e.sqp[kind]
-        name = f"{P}_nl_{e.tag}_{kind}"
-        c_file, h_file = _generate([iteration, check], name, gen)
-        sizes.update(_sizes(h_file))
-        mems = _DAQP_MEM_RE.findall(c_file.read_text())
-        if len(mems) != 1:
-            raise RuntimeError(f"{c_file.name}: expected one DAQP memory, found {mems}")
         entry = f"{P}_casadi_{e.tag}_{kind}"
-        wrappers.append({"file": f"src/casadi/{name}_wrap.c", "gen": name})
-        (root / wrappers[-1]["file"]).write_text(
-            render(
-                "nl_wrap.c.in",
-                P=P,
-                entry=entry,
-                iteration_name=iteration.name(),
-                check_name=check.name(),
-                gen=name,
-                mpc_name=e.name,
-                kind=kind,
-                daqp_mem=mems[0],
-            )
-        )
-        prototypes.append(
+        _generate_wrapped(
+            root,
+            gen,
+            f"{P}_nl_{e.tag}_{kind}",
+            [iteration, check],
+            "nl_wrap.c.in",
             f"int {entry}_iteration(const double* x, const double* lam_x, const double* lam_g, "
             f"const double* p, double* x_next, double* lam_x_next, double* lam_g_next, double* g, "
-            f"double* kkt, {P}_workspace* ws, int* exitflag);"
+            f"double* kkt, {P}_workspace* ws, int* exitflag);",
+            sizes,
+            wrappers,
+            prototypes,
+            daqp=True,
+            P=P,
+            entry=entry,
+            iteration_name=iteration.name(),
+            check_name=check.name(),
+            mpc_name=e.name,
+            kind=kind,
         )
         prototypes.append(
             f"int {entry}_check(const double* x, const double* lam_x, const double* lam_g, const double* p, "
@@ -515,7 +540,15 @@ def _generate_nonlinear(
             raise RuntimeError(f"{e.tag}: unexpected kkt size {iteration.nnz_out(4)}")
         nlps.append(f"{{{iteration.nnz_in(0)}, {iteration.nnz_in(2)}, {entry}_iteration, {entry}_check}}")
     out_entry = _outputs_wrapper(
-        root, gen, P, e.tag, e.outputs, e.name, sizes, wrappers, prototypes,
+        root,
+        gen,
+        P,
+        e.tag,
+        e.outputs,
+        e.name,
+        sizes,
+        wrappers,
+        prototypes,
         what="NonlinearTiltMpc._outputs, the plan by forward simulation",
         used_for="for every plan of the nonlinear tilt MPC",
         extra_res="    ws->res[1] = 0;   /* the violation: not needed */\n",
@@ -615,33 +648,36 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
         m = e.mpc
         entries = {}
         for kind, fn in (("hard", e.hard), ("soft", e.soft)):
-            name = f"{P}_qp_{e.tag}_{kind}"
-            c_file, h_file = _generate([fn], name, gen)
-            sizes.update(_sizes(h_file))
-            mems = _DAQP_MEM_RE.findall(c_file.read_text())
-            if len(mems) != 1:
-                raise RuntimeError(f"{c_file.name}: expected one DAQP memory, found {mems}")
             entry = f"{P}_casadi_{e.tag}_{kind}"
             entries[kind] = entry
-            wrappers.append({"file": f"src/casadi/{name}_wrap.c", "gen": name})
-            (root / wrappers[-1]["file"]).write_text(
-                render(
-                    "qp_wrap.c.in",
-                    P=P,
-                    entry=entry,
-                    function_name=fn.name(),
-                    gen=name,
-                    mpc_name=m.hard.name,
-                    kind=kind,
-                    daqp_mem=mems[0],
-                )
-            )
-            prototypes.append(
+            _generate_wrapped(
+                root,
+                gen,
+                f"{P}_qp_{e.tag}_{kind}",
+                [fn],
+                "qp_wrap.c.in",
                 f"int {entry}(const double* p, double* x, double* traj, double* violation, "
-                f"{P}_workspace* ws, int* exitflag);"
+                f"{P}_workspace* ws, int* exitflag);",
+                sizes,
+                wrappers,
+                prototypes,
+                daqp=True,
+                P=P,
+                entry=entry,
+                function_name=fn.name(),
+                mpc_name=m.hard.name,
+                kind=kind,
             )
         entries["outputs"] = _outputs_wrapper(
-            root, gen, P, e.tag, e.outputs, m.hard.name, sizes, wrappers, prototypes,
+            root,
+            gen,
+            P,
+            e.tag,
+            e.outputs,
+            m.hard.name,
+            sizes,
+            wrappers,
+            prototypes,
             what="CondensedQp.outputs",
             used_for="used by the previous-plan and zero-jerk fallbacks",
             extra_res="",

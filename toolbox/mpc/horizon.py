@@ -7,11 +7,16 @@ the MPC modules combine these into objectives and constraints. Nothing here depe
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from ..prediction import PredictionMatrices
+
+if TYPE_CHECKING:
+    from ..config import ControllerConfig
+    from ..robot import Robot
 
 
 @dataclass
@@ -51,7 +56,7 @@ def rotate_from_frame(angle, u, v):
     return c * u - s * v, s * u + c * v
 
 
-def tilt_reach_bounds(robot, ctrl, axis: str) -> tuple[float, float]:
+def tilt_reach_bounds(robot: Robot, ctrl: ControllerConfig, axis: str) -> tuple[float, float]:
     """Bounds of ``c̄ − b̄`` along the tilt direction in the tilt MPCs' reach constraint (26), m.
 
     Away from the tilt direction: the robot's reach box along it; towards it: the smaller of that and
