@@ -582,7 +582,7 @@ class _Sqp:
             return_status=message, iterations=k, qp_status=qp_status, time_s=time.perf_counter() - t0
         )
         if message not in _ACCEPTED and message != "QP_Failed":
-            return False, _status(message, {})
+            return False, _status(message)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(g))):
             return False, "numerical_error"
         self.stats.primal_infeasibility = float(self._kkt[0])
@@ -632,9 +632,10 @@ class SqpResult:
     stats: SqpStats
 
 
-def _status(message: str, stats: dict) -> str:
+def _status(message: str) -> str:
+    """The plan status of an SQP stop message that is neither accepted nor a QP failure."""
     low = message.lower()
-    if "infeasib" in low or str(stats.get("unified_return_status", "")) == "SOLVER_RET_INFEASIBLE":
+    if "infeasib" in low:
         return "infeasible"
     if "nan" in low or "regular" in low:
         return "numerical_error"
