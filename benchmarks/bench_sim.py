@@ -4,7 +4,10 @@ Usage: python benchmarks/bench_sim.py [--scenario scenarios/medium_push.yaml] [-
        [--repeat 3]
 
 The MPCs are condensed once before timing (their build is reported separately); each backend runs
-the same scenario ``--repeat`` times and the best run is reported (this machine is noisy).
+the same scenario ``--repeat`` times and the best run is reported (this machine is noisy), with its
+ratio to the closed-loop target (≥ 5× real time, goal 10×). With the pybullet backend, PyBullet's
+``stepSimulation`` alone is also timed (CPU time of this process, best of three), standing and in a
+tilt (target ≥ 20× and ≥ 10×): what the physics costs before any Python control.
 """
 
 from __future__ import annotations
@@ -14,11 +17,44 @@ import time
 from pathlib import Path
 
 from toolbox.controller import build_mpcs
+from toolbox.plants.base import Command, Push
 from toolbox.robot import Robot
 from toolbox.runner import run_scenario
 from toolbox.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
+CLOSED_LOOP_TARGET = 5.0  # × real time (goal 10×)
+STEPPING_TARGETS = {"standing": 20.0, "tilting": 10.0}  # × real time, stepSimulation alone
+
+
+def stepping_rtf(robot: Robot) -> dict[str, float]:
+    """Real-time factor of PyBullet's ``stepSimulation`` alone (CPU time of this process, best of
+    three), standing still and tilted about the front edge after a push from behind."""
+    import pybullet
+
+    from toolbox.runner import make_plant
+
+    plant = make_plant("pybullet", robot)
+
+    def rtf(n: int) -> float:
+        t0 = time.process_time()
+        for _ in range(n):
+            pybullet.stepSimulation(physicsClientId=plant._cid)
+        return n * plant.config.timestep / (time.process_time() - t0)
+
+    plant.reset()
+    standing = max(rtf(1000) for _ in range(3))
+    plant.reset()
+    plant.step(Command(), 0.2, [Push(force=(60.0, 0.0, 0.0), height=0.9, start=0.0, duration=0.15)])
+    if plant.truth().tilt_axis != "front":
+        raise RuntimeError("the push did not tilt the robot about its front edge")
+    state = pybullet.saveState(physicsClientId=plant._cid)
+    tilting = []
+    for _ in range(3):
+        pybullet.restoreState(state, physicsClientId=plant._cid)
+        tilting.append(rtf(150))
+    plant.close()
+    return {"standing": standing, "tilting": max(tilting)}
 
 
 def main() -> None:
@@ -50,8 +86,16 @@ def main() -> None:
         outcome = "recovered" if best["recovered"] else ("fell" if best["fell"] else "not recovered")
         print(
             f"{backend:<10}{best['realtime_factor']:>8.1f}{wall:>10.3f}{''.join(shares)}"
-            f"{100 * sp['logging'] / wall:>7.0f}%  {outcome}"
+            f"{100 * sp['logging'] / wall:>7.0f}%  {outcome}  "
+            f"({best['realtime_factor'] / CLOSED_LOOP_TARGET:.2f}× the {CLOSED_LOOP_TARGET:g}× target)"
         )
+        if backend == "pybullet":
+            for case, value in stepping_rtf(Robot(scenario.robot_config)).items():
+                target = STEPPING_TARGETS[case]
+                print(
+                    f"  stepSimulation alone, {case}: {value:.1f}× real time "
+                    f"({value / target:.2f}× the {target:g}× target)"
+                )
 
 
 if __name__ == "__main__":

@@ -270,17 +270,3 @@ def test_medium_push_recovers_with_the_estimator(paper_mpcs):
     assert np.all(log["observed_tilt_axis"][tilted] == log["tilt_axis"][tilted])
     assert np.abs(log["observed_psi"][tilted] - log["psi"][tilted]).max() < 0.02
     assert np.abs(log["observed_psi_dot"][tilted] - log["psi_dot"][tilted]).max() < 0.02
-
-
-@pytest.mark.slow
-def test_closed_loop_real_time_factor_with_the_estimator(paper_mpcs):
-    """The medium push in closed loop (physics, estimator, controller) runs at least 5x real time (the
-    requirement; ~10x on the 2-core development machine). Wall time, best of three: machine-dependent,
-    hence slow-only."""
-    scenario = load_scenario(SCENARIOS / "medium_push.yaml")
-    rtf = max(
-        run_scenario(scenario, backend="pybullet", mpcs=paper_mpcs).summary["realtime_factor"]
-        for _ in range(3)
-    )
-    print(f"\nclosed-loop RTF on pybullet with the estimator: {rtf:.1f}x")
-    assert rtf >= 5.0

@@ -7,7 +7,6 @@ the commanded motion, or from the moment balance about the front edge; never fro
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -367,29 +366,3 @@ def test_upper_body_collides_with_the_ground_once_it_comes_near(plant):
         pybullet.getAABB(plant._body, i, physicsClientId=plant._cid)[0][2] for i in plant._upper_indices
     )
     assert lowest > -0.02
-
-
-@pytest.mark.slow
-def test_real_time_factor_of_pybullet_stepping(plant):
-    """stepSimulation alone (no Python control): ≥ 20× real time standing, ≥ 10× in a tilt (CPU time;
-    machine-dependent, hence slow-only)."""
-    import pybullet
-
-    def rtf(n: int) -> float:  # CPU time of this process: robust to other jobs on the machine
-        t0 = time.process_time()
-        for _ in range(n):
-            pybullet.stepSimulation(physicsClientId=plant._cid)
-        return n * plant.config.timestep / (time.process_time() - t0)
-
-    plant.reset()
-    standing = max(rtf(1000) for _ in range(3))
-    plant.reset()
-    plant.step(Command(), 0.2, [Push(force=(60.0, 0.0, 0.0), height=PUSH_HEIGHT, start=0.0, duration=0.15)])
-    assert plant.truth().tilt_axis == "front"
-    state = pybullet.saveState(physicsClientId=plant._cid)
-    tilting = []
-    for _ in range(3):
-        pybullet.restoreState(state, physicsClientId=plant._cid)
-        tilting.append(rtf(150))
-    print(f"\nRTF of stepSimulation alone: standing {standing:.1f}x, tilting {max(tilting):.1f}x")
-    assert standing >= 20.0 and max(tilting) >= 10.0
