@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from toolbox.config import load_controller, load_robot
-from toolbox.controller import build_mpcs
+from toolbox.control.controller import build_mpcs
+from toolbox.control.supervisor import STATES
 from toolbox.export import export_controller
 from toolbox.export.verify import (
     new_controller,
@@ -39,8 +39,8 @@ from toolbox.export.verify import (
     turning_scenario,
     write_state_csv,
 )
-from toolbox.robot import Robot
-from toolbox.supervisor import STATES
+from toolbox.model.config import load_controller, load_robot
+from toolbox.model.robot import Robot
 
 ROOT = Path(__file__).resolve().parents[1]
 

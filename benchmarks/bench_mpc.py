@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from toolbox.config import load_controller, load_robot
+from toolbox.model.config import load_controller, load_robot
+from toolbox.model.robot import Robot
 from toolbox.mpc.sampling import random_state
 from toolbox.mpc.solve_mpc import build_mpc
-from toolbox.robot import Robot
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -22,14 +22,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from toolbox.config import parse_controller
-from toolbox.controller import build_mpcs
+from toolbox.control.controller import build_mpcs
+from toolbox.experiments.runner import run_scenario
+from toolbox.experiments.scenario import Scenario, deep_merge, parse_scenario
+from toolbox.model.config import parse_controller
+from toolbox.model.robot import Robot
 from toolbox.mpc.solve_mpc import build_mpc
 from toolbox.mpc.state import MpcState
 from toolbox.mpc.tilt_nonlinear import NonlinearTiltMpc
-from toolbox.robot import Robot
-from toolbox.runner import run_scenario
-from toolbox.scenario import Scenario, deep_merge, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = "medium_push,front_push,side_push,driving_push"

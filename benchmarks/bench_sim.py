@@ -16,11 +16,11 @@ import argparse
 import time
 from pathlib import Path
 
-from toolbox.controller import build_mpcs
+from toolbox.control.controller import build_mpcs
+from toolbox.experiments.runner import run_scenario
+from toolbox.experiments.scenario import load_scenario
+from toolbox.model.robot import Robot
 from toolbox.plants.base import Command, Push
-from toolbox.robot import Robot
-from toolbox.runner import run_scenario
-from toolbox.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 CLOSED_LOOP_TARGET = 5.0  # × real time (goal 10×)
@@ -32,7 +32,7 @@ def stepping_rtf(robot: Robot) -> dict[str, float]:
     three), standing still and tilted about the front edge after a push from behind."""
     import pybullet
 
-    from toolbox.runner import make_plant
+    from toolbox.experiments.runner import make_plant
 
     plant = make_plant("pybullet", robot)
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from toolbox.config import load_controller, load_robot
-from toolbox.robot import Robot
+from toolbox.model.config import load_controller, load_robot
+from toolbox.model.robot import Robot
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT_YAML = ROOT / "configs" / "robots" / "pepper.yaml"
@@ -32,7 +32,7 @@ def controller():
 @pytest.fixture(scope="session")
 def paper_mpcs(robot, controller):
     """The MPCs of the paper controller, condensed once for the whole test session (about 4 s)."""
-    from toolbox.controller import build_mpcs
+    from toolbox.control.controller import build_mpcs
 
     return build_mpcs(robot, controller)
 

@@ -7,10 +7,10 @@ import json
 import pytest
 import yaml
 
-from toolbox.campaign import CampaignSpec, expand_runs, set_path
 from toolbox.exceptions import ConfigError
-from toolbox.runner import run_scenario
-from toolbox.scenario import load_scenario, parse_scenario
+from toolbox.experiments.campaign import CampaignSpec, expand_runs, set_path
+from toolbox.experiments.runner import run_scenario
+from toolbox.experiments.scenario import load_scenario, parse_scenario
 
 from .conftest import ROOT
 
@@ -52,7 +52,7 @@ def test_grid_is_the_cartesian_product():
 
 
 def test_calibrated_force_reproduces_the_target_tilt_rate(tmp_path, paper_mpcs):
-    from toolbox.campaign import run_campaign
+    from toolbox.experiments.campaign import run_campaign
 
     path = _write(tmp_path, {"runs": [{"name": "cal", "calibrate": {"target": 0.45, "tolerance": 0.005}}]})
     sc = load_scenario(path)
@@ -68,7 +68,7 @@ def test_calibrated_force_reproduces_the_target_tilt_rate(tmp_path, paper_mpcs):
 
 
 def test_finished_runs_are_not_redone_and_changed_runs_are(tmp_path):
-    from toolbox.campaign import run_campaign
+    from toolbox.experiments.campaign import run_campaign
 
     campaign = {"runs": [{"name": "a"}, {"name": "b", "overrides": {"duration": 0.6}}]}
     path = _write(tmp_path, campaign)
@@ -91,7 +91,7 @@ def test_finished_runs_are_not_redone_and_changed_runs_are(tmp_path):
 
 
 def test_process_pool_gives_the_same_results_as_one_process(tmp_path):
-    from toolbox.campaign import run_campaign
+    from toolbox.experiments.campaign import run_campaign
 
     campaign = {"grid": {"pushes.0.force": [[55, 0, 0], [75, 0, 0]]}}
     path = _write(tmp_path, campaign)
@@ -120,7 +120,7 @@ def test_bad_campaigns_are_one_line_errors(tmp_path):
 
 def test_campaign_on_a_local_dask_cluster_matches_the_process_pool(tmp_path):
     distributed = pytest.importorskip("distributed")
-    from toolbox.campaign import run_campaign
+    from toolbox.experiments.campaign import run_campaign
 
     campaign = {"grid": {"pushes.0.force": [[55, 0, 0], [75, 0, 0]]}}
     path = _write(tmp_path, campaign)
@@ -148,8 +148,8 @@ def test_campaign_on_a_local_dask_cluster_matches_the_process_pool(tmp_path):
 
 def test_unreachable_dask_scheduler_is_a_one_line_error(tmp_path):
     pytest.importorskip("distributed")
-    from toolbox.campaign import run_campaign
     from toolbox.exceptions import ToolboxError
+    from toolbox.experiments.campaign import run_campaign
 
     path = _write(tmp_path, {"runs": [{"name": "a"}]})
     sc = load_scenario(path)
@@ -166,7 +166,7 @@ def test_unreachable_dask_scheduler_is_a_one_line_error(tmp_path):
 
 
 def test_variants_run_every_grid_point_once_per_controller(tmp_path):
-    from toolbox.campaign import run_campaign, variant_of
+    from toolbox.experiments.campaign import run_campaign, variant_of
 
     campaign = {
         "grid": {"pushes.0.force": [[75, 0, 0]]},
@@ -209,7 +209,7 @@ def _fig8_summary(run: str, recovered: bool, b_dot_max: float) -> dict:
 
 
 def test_fig8_report_names_the_rows_lost_at_the_velocity_limit():
-    from toolbox.campaign_report import fig8_report
+    from toolbox.reports.campaign_report import fig8_report
 
     rows = [
         _fig8_summary("at_limit", False, 2.05),
@@ -233,7 +233,7 @@ def test_fig8_campaign_recovers_the_paper_rows(tmp_path, backend, least):
     rows end within 0.1 m of where they started."""
     import numpy as np
 
-    from toolbox.campaign import run_campaign
+    from toolbox.experiments.campaign import run_campaign
 
     path = ROOT / "scenarios" / "fig8.yaml"
     sc = load_scenario(path)

@@ -114,7 +114,7 @@ def test_plan_follows_the_tilt_model_of_the_controller(capsys, robot):
     directly), and it differs from the linear MPC's on a large tilt."""
     import numpy as np
 
-    from toolbox.config import load_controller
+    from toolbox.model.config import load_controller
     from toolbox.mpc.state import state_from_json
     from toolbox.mpc.tilt_nonlinear import NonlinearTiltMpc
 

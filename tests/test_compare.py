@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from toolbox.compare import compare_logs, summarize_comparison, write_comparison
+from toolbox.experiments.compare import compare_logs, summarize_comparison, write_comparison
+from toolbox.experiments.runner import run_scenario
+from toolbox.experiments.scenario import load_scenario
+from toolbox.model.robot import Robot
 from toolbox.plants.base import Push
-from toolbox.robot import Robot
-from toolbox.runner import run_scenario
-from toolbox.scenario import load_scenario
 
 from .conftest import SCENARIOS
 
@@ -61,7 +61,7 @@ def test_report_files_are_written(medium_result, tmp_path):
 def test_compare_on_a_campaign_with_variants_writes_one_report_with_both_loops(tmp_path):
     import yaml
 
-    from toolbox.compare import run_comparison
+    from toolbox.experiments.compare import run_comparison
 
     from .conftest import ROOT
 
@@ -96,7 +96,7 @@ def test_model_difference_by_initial_tilt(medium_result, paper_mpcs, tmp_path):
     """The table by ψ₀ (weak and medium pushes on the reduced plant): windows counted in the bin of their
     ψ₀, and the models' difference is the linear model's error there (the exact model is the truth, to
     1e-4)."""
-    from toolbox.compare import PSI0_BINS
+    from toolbox.experiments.compare import PSI0_BINS
 
     robot, medium, _ = medium_result
     runs = {}

@@ -7,8 +7,8 @@ import copy
 import pytest
 import yaml
 
-from toolbox.config import load_controller, load_robot, parse_controller, parse_robot
 from toolbox.exceptions import ConfigError
+from toolbox.model.config import load_controller, load_robot, parse_controller, parse_robot
 
 from .conftest import CONTROLLER_YAML, ROBOT_YAML
 

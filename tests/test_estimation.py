@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from toolbox.estimation import (
+from toolbox.control.tilt_axis import select_tilt_axis, tilt_angle_about
+from toolbox.estimation.estimator import (
     DEFAULT_ANGLE_TOLERANCE,
     DEFAULT_PSI_DDOT_CUTOFF_HZ,
     AxisSelector,
@@ -23,8 +24,7 @@ from toolbox.estimation import (
     TiltEstimate,
     TiltEstimator,
 )
-from toolbox.madgwick import DEFAULT_BETA
-from toolbox.tilt_axis import select_tilt_axis, tilt_angle_about
+from toolbox.estimation.madgwick import DEFAULT_BETA
 
 G = 9.81
 RATE = 100.0
@@ -352,7 +352,7 @@ def test_tilt_estimator_validation(kwargs, message, robot):
 
 
 def test_tilt_estimator_update_validation(robot):
-    with pytest.raises(ValueError, match=r"robot must be a toolbox.robot.Robot, got dict"):
+    with pytest.raises(ValueError, match=r"robot must be a toolbox.model.robot.Robot, got dict"):
         TiltEstimator({}, DEFAULT_BETA, DT)
     est = TiltEstimator(robot, DEFAULT_BETA, DT)
     est.update(0.0, np.zeros(3), [0.0, 0.0, G])

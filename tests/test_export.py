@@ -21,6 +21,8 @@ import pytest
 import yaml
 
 from toolbox.cli import main
+from toolbox.control.impact import IMPACT_ESTIMATOR_KINDS
+from toolbox.experiments.scenario import Scenario, load_scenario
 from toolbox.export import export_controller
 from toolbox.export.cabi import AXIS_CODES, ExportedLibrary, fill_input
 from toolbox.export.codegen import MANIFEST
@@ -35,8 +37,6 @@ from toolbox.export.verify import (
     write_output_csv,
     write_state_csv,
 )
-from toolbox.impact import IMPACT_ESTIMATOR_KINDS
-from toolbox.scenario import Scenario, load_scenario
 
 from .conftest import CONTROLLER_YAML, ROBOT_YAML, SCENARIOS
 

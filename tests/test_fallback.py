@@ -7,7 +7,7 @@ import pytest
 
 from toolbox.mpc.solve_mpc import build_mpc
 from toolbox.mpc.state import MpcState
-from toolbox.solvers.base import QpResult
+from toolbox.qp.backend import QpResult
 
 
 def _finite(plan) -> bool:

@@ -12,16 +12,16 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, minimize_scalar
 
-from toolbox.config import load_robot
-from toolbox.impact import (
+from toolbox.control.impact import (
     ExactRotationImpactEstimator,
     ImpactPrediction,
     PaperImpactEstimator,
     make_impact_estimator,
     whole_body_com_height,
 )
-from toolbox.models import TwoMassParameters, tilt_relation_coefficients
-from toolbox.robot import Robot
+from toolbox.model.config import load_robot
+from toolbox.model.equations import TwoMassParameters, tilt_relation_coefficients
+from toolbox.model.robot import Robot
 
 ROOT = Path(__file__).resolve().parents[1]
 G = 9.81

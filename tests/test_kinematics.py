@@ -4,7 +4,8 @@
   ``configs/robots/pepper.yaml`` against the ones derived by forward kinematics of the link table;
 * forward kinematics against closed forms (one joint rotated), re-rooting invariance and a second,
   hand-chained computation of the whole-body CoM;
-* the URDF written by :mod:`toolbox.urdf` (re-rooted at ``Tibia``) loaded in PyBullet: every link CoM
+* the URDF written by :mod:`toolbox.plants.pybullet.urdf` (re-rooted at ``Tibia``) loaded in PyBullet:
+every link CoM
   where the kinematics puts it, to 1e-6 m;
 * the loader's one-line errors.
 """
@@ -21,7 +22,7 @@ import pytest
 import yaml
 
 from toolbox.exceptions import ConfigError
-from toolbox.kinematics import (
+from toolbox.model.kinematics import (
     DEFAULT_LINKS_PATH,
     LumpedChain,
     base_geometry,
@@ -34,7 +35,7 @@ from toolbox.kinematics import (
     parse_link_table,
     rpy_matrix,
 )
-from toolbox.urdf import build_urdf
+from toolbox.plants.pybullet.urdf import build_urdf
 
 MASS_TOL = 0.01  # relative
 HEIGHT_TOL = 0.005  # m

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from toolbox.madgwick import (
+from toolbox.estimation.madgwick import (
     DEFAULT_BETA,
     MadgwickFilter,
     quaternion_from_up,

@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from toolbox import models
+from toolbox.model import equations as models
 
 RNG = np.random.default_rng(7)
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from toolbox.config import parse_controller
-from toolbox.models import tilt_relation_coefficients
+from toolbox.model.config import parse_controller
+from toolbox.model.equations import tilt_relation_coefficients
 from toolbox.mpc.sampling import random_state
 from toolbox.mpc.solve_mpc import build_mpc
 from toolbox.mpc.state import MpcState, References

@@ -8,8 +8,13 @@ import numpy as np
 import pytest
 
 from toolbox.exceptions import ModelError
-from toolbox.models import tilt_relation_coefficients
-from toolbox.prediction import check_sampling_period, critical_period, prediction_matrices, tilt_prediction
+from toolbox.model.equations import tilt_relation_coefficients
+from toolbox.model.prediction import (
+    check_sampling_period,
+    critical_period,
+    prediction_matrices,
+    tilt_prediction,
+)
 
 RNG = np.random.default_rng(3)
 

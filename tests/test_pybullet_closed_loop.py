@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from toolbox.runner import run_scenario
-from toolbox.scenario import load_scenario
+from toolbox.experiments.runner import run_scenario
+from toolbox.experiments.scenario import load_scenario
 
 from .conftest import SCENARIOS
 from .outcomes import log_is_finite, visited_states

@@ -13,17 +13,17 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from toolbox.estimation import (  # noqa: E402
+from toolbox.estimation.estimator import (  # noqa: E402
     ImuNoise,
     PepperEstimatorConfig,
     PepperStateEstimator,
     TiltEstimator,
 )
 from toolbox.exceptions import ConfigError, ToolboxError  # noqa: E402
+from toolbox.experiments.runner import make_plant, run_scenario  # noqa: E402
+from toolbox.experiments.scenario import load_scenario  # noqa: E402
 from toolbox.plants.base import Command, Push  # noqa: E402
-from toolbox.plants.pybullet_plant import PybulletPlant, PybulletPlantConfig  # noqa: E402
-from toolbox.runner import make_plant, run_scenario  # noqa: E402
-from toolbox.scenario import load_scenario  # noqa: E402
+from toolbox.plants.pybullet.plant import PybulletPlant, PybulletPlantConfig  # noqa: E402
 
 from .conftest import SCENARIOS  # noqa: E402
 

@@ -14,9 +14,9 @@ import pytest
 pytest.importorskip("pybullet")
 
 from toolbox.exceptions import ConfigError  # noqa: E402
-from toolbox.kinematics import base_geometry, load_link_table  # noqa: E402
+from toolbox.model.kinematics import base_geometry, load_link_table  # noqa: E402
 from toolbox.plants.base import Command, PlantState, Push  # noqa: E402
-from toolbox.plants.pybullet_plant import ImuSample, PybulletPlant, PybulletPlantConfig  # noqa: E402
+from toolbox.plants.pybullet.plant import ImuSample, PybulletPlant, PybulletPlantConfig  # noqa: E402
 
 G = 9.81
 PUSH_HEIGHT = 0.9  # m, on the torso

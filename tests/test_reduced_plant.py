@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from toolbox.exceptions import ConfigError
-from toolbox.models import tilt_relation_residual
+from toolbox.model.equations import tilt_relation_residual
 from toolbox.plants import Command, Push, ReducedPlant, ReducedPlantConfig
 
 PUSH_HEIGHT = 0.9  # m, application height of the test pushes

@@ -14,9 +14,9 @@ import yaml
 from toolbox import atomic
 from toolbox.cli import main
 from toolbox.exceptions import ConfigError
+from toolbox.experiments.runner import run_scenario, write_results
+from toolbox.experiments.scenario import deep_merge, load_scenario
 from toolbox.plants.base import Push
-from toolbox.runner import run_scenario, write_results
-from toolbox.scenario import deep_merge, load_scenario
 
 from .conftest import SCENARIOS
 
@@ -116,7 +116,7 @@ def test_a_failed_write_leaves_the_previous_summary_intact(tmp_path, monkeypatch
     def broken_plot(*args, **kwargs):
         raise RuntimeError("disk full while plotting")
 
-    monkeypatch.setattr("toolbox.plots.plot_run", broken_plot)
+    monkeypatch.setattr("toolbox.reports.plots.plot_run", broken_plot)
     result.summary["psi_max"] = 99.0
     with pytest.raises(RuntimeError):
         write_results(result, scenario, out)

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from toolbox.config import SupervisorConfig, load_robot
-from toolbox.impact import ImpactPrediction, make_impact_estimator
-from toolbox.robot import Robot
-from toolbox.supervisor import FALLEN, LANDING, NO_TILT, TILT, Supervisor
+from toolbox.control.impact import ImpactPrediction, make_impact_estimator
+from toolbox.control.supervisor import FALLEN, LANDING, NO_TILT, TILT, Supervisor
+from toolbox.model.config import SupervisorConfig, load_robot
+from toolbox.model.robot import Robot
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from toolbox.config import load_robot
-from toolbox.robot import Robot
-from toolbox.tilt_axis import (
+from toolbox.control.tilt_axis import (
     TiltAxisEstimate,
     select_tilt_axis,
     tilt_angle_about,
     tilt_axis_direction,
     tilt_rate_about,
 )
+from toolbox.model.config import load_robot
+from toolbox.model.robot import Robot
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,6 +1,6 @@
 """The nonlinear tilt MPC (toolbox.mpc.tilt_nonlinear) against independent computations.
 
-The reference dynamics here are written from first principles, independently of toolbox.models: two
+The reference dynamics here are written from first principles, independently of toolbox.model.equations: two
 point masses rotated by (3) about a pivot line on the ground that moves with the base, whose moment
 balance about the pivot gives ψ̈ in closed form (:func:`exact_psi_dd`); trajectories come from
 scipy's solve_ivp (DOP853, tight tolerances) with the CoM jerks piecewise constant.
@@ -17,14 +17,14 @@ import pytest
 import yaml
 from scipy.integrate import solve_ivp
 
-from toolbox.config import parse_controller
 from toolbox.exceptions import ConfigError
-from toolbox.models import tilt_dynamics_along_direction, tilt_relation_coefficients
+from toolbox.model.config import parse_controller
+from toolbox.model.equations import tilt_dynamics_along_direction, tilt_relation_coefficients
+from toolbox.model.prediction import tilt_prediction
 from toolbox.mpc import tilt_nonlinear
 from toolbox.mpc.solve_mpc import build_mpc
 from toolbox.mpc.state import MpcState, pack_parameters
 from toolbox.mpc.tilt_nonlinear import NonlinearTiltMpc, build_nonlinear_tilt_mpc, kkt_residuals
-from toolbox.prediction import tilt_prediction
 
 from .conftest import CONTROLLER_YAML, SCENARIOS
 
@@ -302,7 +302,7 @@ def test_the_sqp_loop_takes_the_steps_of_casadis_sqpmethod(robot, nonlinear):
     full steps and the same Hessian, Jacobian and DAQP options on the same NLP: same iterates."""
     import casadi as ca
 
-    from toolbox.solvers.casadi_conic import conic_options
+    from toolbox.qp.casadi_conic import conic_options
 
     nlp, ctrl = nonlinear.hard_nlp, nonlinear.ctrl
     p = pack_parameters(tilt_state(np.zeros(3), np.zeros(3), [0.05, 1.0, -2.4]))
@@ -491,10 +491,10 @@ def test_tilt_model_options_are_validated():
 
 def test_medium_push_with_the_nonlinear_tilt_mpc_recovers():
     """The paper's medium push (Fig. 6) with ``tilt: {model: nonlinear}`` on the reduced backend."""
-    from toolbox.controller import build_mpcs
-    from toolbox.robot import Robot
-    from toolbox.runner import run_scenario
-    from toolbox.scenario import load_scenario
+    from toolbox.control.controller import build_mpcs
+    from toolbox.experiments.runner import run_scenario
+    from toolbox.experiments.scenario import load_scenario
+    from toolbox.model.robot import Robot
 
     scenario = load_scenario(SCENARIOS / "medium_push_nonlinear.yaml")
     assert scenario.controller_config.tilt.model == "nonlinear"

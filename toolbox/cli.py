@@ -18,14 +18,14 @@ import os
 import sys
 from pathlib import Path
 
-from .exceptions import ToolboxError
+from toolbox.exceptions import ToolboxError
 
 EXIT_USAGE = 2
 
 
 def _load_state_arg(text: str):
     """``--state`` is inline JSON or ``@FILE`` (a JSON file)."""
-    from .exceptions import StateError
+    from toolbox.exceptions import StateError
 
     if text.startswith("@"):
         path = Path(text[1:])
@@ -39,10 +39,10 @@ def _load_state_arg(text: str):
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from .config import load_controller, load_robot
-    from .controller import build_mode_mpc
-    from .mpc.state import state_from_json
-    from .robot import Robot
+    from toolbox.control.controller import build_mode_mpc
+    from toolbox.model.config import load_controller, load_robot
+    from toolbox.model.robot import Robot
+    from toolbox.mpc.state import state_from_json
 
     robot = Robot(load_robot(args.robot))
     ctrl = load_controller(args.controller)
@@ -91,8 +91,8 @@ def _print_plan(plan) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .runner import run_scenario, write_results
-    from .scenario import load_scenario
+    from toolbox.experiments.runner import run_scenario, write_results
+    from toolbox.experiments.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("reports") / scenario.name
@@ -112,8 +112,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     paths = write_results(result, scenario, out)
     if args.video:
-        from .animation import render_video
-        from .robot import Robot
+        from toolbox.model.robot import Robot
+        from toolbox.reports.animation import render_video
 
         paths["video"] = render_video(result.log, result.summary, Robot(scenario.robot_config), args.video)
     s = result.summary
@@ -131,7 +131,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
-    from .campaign import run_campaign
+    from toolbox.experiments.campaign import run_campaign
 
     backend = args.backend or scenario.spec.backend
     summaries = run_campaign(
@@ -169,8 +169,8 @@ def _check_writable(folder: Path) -> None:
 def cmd_validate(args: argparse.Namespace) -> int:
     import yaml
 
-    from .config import load_controller, load_robot
-    from .scenario import load_scenario
+    from toolbox.experiments.scenario import load_scenario
+    from toolbox.model.config import load_controller, load_robot
 
     path = Path(args.file)
     try:
@@ -197,7 +197,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     """``toolbox export``: the controller of a robot and controller config as a C library."""
-    from .export import prepare_export, write_export
+    from toolbox.export import prepare_export, write_export
 
     def say(msg: str) -> None:
         print(f"toolbox export: {msg}", file=sys.stderr, flush=True)
@@ -210,7 +210,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     )
     if not args.verify:
         return 0
-    from .export.verify import verify_export
+    from toolbox.export.verify import verify_export
 
     report = verify_export(
         result.out, prep, jobs=args.jobs, tolerance=args.tolerance, valgrind=args.valgrind, progress=say
@@ -238,8 +238,8 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from .compare import run_comparison
-    from .scenario import load_scenario
+    from toolbox.experiments.compare import run_comparison
+    from toolbox.experiments.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     if not 0.0 < args.horizon <= 2.0:

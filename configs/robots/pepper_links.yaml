@@ -2,7 +2,7 @@
 # Copied verbatim (keys source ... imu_frames) from the project's reference material; its source and
 # licence line is the `source:` entry below (the public Apache-2.0 URDF of ros-naoqi/pepper_robot).
 # The sections after `imu_frames` (mobile_base, postures) are the toolbox's additions, not in the URDF.
-# Read by toolbox.kinematics.load_link_table (the toolbox never reads the reference material at run time).
+# Read by toolbox.model.kinematics.load_link_table (the toolbox never reads the reference material at run time).
 source: ros-naoqi/pepper_robot, pepper_description/urdf/pepper1.0_generated_urdf/pepper.urdf (commit 60d4e08, Apache-2.0).
   Numbers only; the tree is rooted at base_link/torso as in the source, so a wheeled simulation must re-root it at Tibia (the
   mobile base).

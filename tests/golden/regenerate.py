@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from toolbox.runner import run_scenario
-from toolbox.scenario import load_scenario
+from toolbox.experiments.runner import run_scenario
+from toolbox.experiments.scenario import load_scenario
 
 HERE = Path(__file__).resolve().parent
 KEYS = ("psi", "psi_dot", "state", "command_base_velocity", "command_upper_body_velocity", "b", "c")

@@ -5,7 +5,7 @@
 * :mod:`toolbox.export.verify`: the C step against the Python controller on recorded states.
 """
 
-from .codegen import (
+from toolbox.export.codegen import (
     DEFAULT_PREFIX,
     ExportResult,
     PreparedExport,

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import AXIS_NAMES
-from ..mpc.plan import FALLBACKS
-from ..solvers.base import STATUSES
-from ..supervisor import STATES
+from toolbox.control.supervisor import STATES
+from toolbox.model.config import AXIS_NAMES
+from toolbox.mpc.plan import FALLBACKS
+from toolbox.qp.backend import STATUSES
 
 
 @dataclass(frozen=True)

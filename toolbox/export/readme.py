@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from . import cabi
+from toolbox.export import cabi
 
 
 def _field_table(fields: tuple[cabi.Field, ...]) -> str:
@@ -169,7 +169,7 @@ for the robot config `{prep.robot_path.name}` (robot '{prep.robot_config.name}')
 {"enabled" if ctrl.supervisor.enabled else "disabled (baseline no-tilt controller only)"}.
 `toolbox_export.json` records both configs (with their sha256) and what was generated.
 
-One call of `{P}_step()` per control period does what `toolbox.controller.Controller.step` does in
+One call of `{P}_step()` per control period does what `toolbox.control.controller.Controller.step` does in
 Python: the supervisor of Fig. 4 with its impact estimator, the MPC of the supervisor state (DAQP; hard
 QP, then soft QP, then the previous plan shifted by one sample, then zero jerks), and the commands.
 {nonlinear_section}
@@ -232,7 +232,7 @@ of the Python tuples `STATES`, `AXIS_NAMES`, `STATUSES`, `FALLBACKS`.
 
 {files_table}
 
-The MPCs (`toolbox.controller.build_mpcs`):
+The MPCs (`toolbox.control.controller.build_mpcs`):
 
 | slot | MPC | generated Functions | size |
 | --- | --- | --- | --- |

@@ -1,12 +1,14 @@
 """Verification of an export: the C step against the Python controller on recorded closed-loop states.
 
-1. **Record**: run scenarios in closed loop with :func:`toolbox.runner.run_scenario` (Python controller,
+1. **Record**: run scenarios in closed loop with :func:`toolbox.experiments.runner.run_scenario` (Python
+controller,
    reduced-model plant) and rebuild, from the run's log, the measured state the controller saw at each
    step (:func:`recording_from_run`; the reduced plant observes its true state, and its yaw rate is the
    last commanded one). :func:`stress_recording` adds a copy of a run with states perturbed so that
    the QPs fail (upper body beyond its reach: soft fallback; base faster than its limit: previous-plan
    and zero-jerk fallbacks).
-2. **Replay in lockstep** (:func:`compare`): a fresh Python :class:`~toolbox.controller.Controller` and
+2. **Replay in lockstep** (:func:`compare`): a fresh Python :class:`~toolbox.control.controller.Controller`
+and
    the C step (through :mod:`ctypes`), both reset at the start of each recording, get the same
    measured state at each step; their supervisor decisions (state, axis, transitions, impact
    prediction, QP status, fallback) must be identical and their commands within a tolerance.
@@ -31,16 +33,12 @@ from typing import Any
 
 import numpy as np
 
-from ..config import AXIS_NAMES, ControllerConfig, RobotConfig
-from ..controller import Controller, ControlOutput, MpcSet
-from ..exceptions import ToolboxError
-from ..mpc.state import References
-from ..plants.base import PlantState
-from ..robot import Robot
-from ..runner import run_scenario
-from ..scenario import Scenario, ScenarioSpec, load_scenario
-from ..supervisor import NO_TILT, TILT
-from .cabi import (
+from toolbox.control.controller import Controller, ControlOutput, MpcSet
+from toolbox.control.supervisor import NO_TILT, TILT
+from toolbox.exceptions import ToolboxError
+from toolbox.experiments.runner import run_scenario
+from toolbox.experiments.scenario import Scenario, ScenarioSpec, load_scenario
+from toolbox.export.cabi import (
     AXIS_CODES,
     FALLBACK_CODES,
     INPUT_CSV_COLUMNS,
@@ -51,6 +49,10 @@ from .cabi import (
     ExportedLibrary,
     fill_input,
 )
+from toolbox.model.config import AXIS_NAMES, ControllerConfig, RobotConfig
+from toolbox.model.robot import Robot
+from toolbox.mpc.state import References
+from toolbox.plants.base import PlantState
 
 DECISION_COLUMNS: tuple[str, ...] = OUTPUT_CSV_COLUMNS[:N_DECISION_COLUMNS]
 """Output columns compared exactly (the supervisor's and the MPC layer's decisions)."""
@@ -465,9 +467,9 @@ def compare(
     lib: ExportedLibrary, robot: Robot, ctrl: ControllerConfig, mpcs: MpcSet, recordings: list[Recording]
 ) -> Comparison:
     """Replay ``recordings`` through the Python controller and the C library in lockstep."""
-    from ..mpc.plan import FALLBACKS
-    from ..mpc.tilt_nonlinear import NonlinearTiltMpc
-    from ..supervisor import STATES
+    from toolbox.control.supervisor import STATES
+    from toolbox.mpc.plan import FALLBACKS
+    from toolbox.mpc.tilt_nonlinear import NonlinearTiltMpc
 
     cmp = Comparison()
     inp = lib.input
@@ -641,7 +643,7 @@ def verification_recordings(
     """The recordings of a verification: the shipped scenarios, a turning run and a stressed copy of
     the medium push (:func:`stress_recording`; with a nonlinear tilt MPC also
     :func:`tilt_stress_recording`); also the scenario files that failed to load."""
-    from ..exceptions import ConfigError
+    from toolbox.exceptions import ConfigError
 
     folder = Path(scenario_folder) if scenario_folder is not None else SCENARIOS
     scenarios, skipped = [], []
@@ -677,7 +679,7 @@ def verify_export(
     Python controller of ``prep`` (a :class:`~toolbox.export.codegen.PreparedExport`) on the
     recordings of :func:`verification_recordings`; then run the example program on the same states
     (optionally under valgrind). Writes ``folder/verify/`` (states, Python commands, report.json)."""
-    from .. import atomic
+    from toolbox import atomic
 
     say = progress or (lambda msg: None)
     folder = Path(folder)

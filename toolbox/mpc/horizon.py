@@ -12,11 +12,11 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from ..prediction import PredictionMatrices
+from toolbox.model.prediction import PredictionMatrices
 
 if TYPE_CHECKING:
-    from ..config import ControllerConfig
-    from ..robot import Robot
+    from toolbox.model.config import ControllerConfig
+    from toolbox.model.robot import Robot
 
 
 @dataclass

@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import casadi as ca
 
-from ..config import ControllerConfig
-from ..robot import Robot
-from .no_tilt import three_wheel_definition
-from .qp import ConstraintGroup, QpDefinition
+from toolbox.model.config import ControllerConfig
+from toolbox.model.robot import Robot
+from toolbox.mpc.no_tilt import three_wheel_definition
+from toolbox.qp.definition import ConstraintGroup, QpDefinition
 
 
 def landing_definition(robot: Robot, ctrl: ControllerConfig, axis: str) -> QpDefinition:

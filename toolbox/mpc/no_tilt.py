@@ -21,13 +21,13 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
-from ..config import ControllerConfig
-from ..models import cop_linear
-from ..prediction import prediction_matrices
-from ..robot import Robot
-from .horizon import AxisMotion, rotate_from_frame, rotate_to_frame, sample_times
-from .qp import ConstraintGroup, QpDefinition
-from .state import parameter_symbols
+from toolbox.model.config import ControllerConfig
+from toolbox.model.equations import cop_linear
+from toolbox.model.prediction import prediction_matrices
+from toolbox.model.robot import Robot
+from toolbox.mpc.horizon import AxisMotion, rotate_from_frame, rotate_to_frame, sample_times
+from toolbox.mpc.state import parameter_symbols
+from toolbox.qp.definition import ConstraintGroup, QpDefinition
 
 
 def three_wheel_definition(

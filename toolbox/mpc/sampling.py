@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .state import MpcState, References
+from toolbox.mpc.state import MpcState, References
 
 
 def random_state(rng: np.random.Generator, mode: str) -> tuple[MpcState, References]:

@@ -13,17 +13,17 @@ from typing import Literal
 
 import numpy as np
 
-from ..config import AXIS_NAMES, ControllerConfig
-from ..robot import Robot
-from ..solvers.base import QpBackend, checked, max_violation
-from ..solvers.casadi_conic import CasadiConicBackend
-from ..solvers.clarabel_backend import ClarabelBackend
-from .landing import landing_definition
-from .no_tilt import no_tilt_definition
-from .plan import Plan
-from .qp import CondensedQp, QpDefinition, condense
-from .state import MpcState, References, pack_parameters
-from .tilt import tilt_definition
+from toolbox.model.config import AXIS_NAMES, ControllerConfig
+from toolbox.model.robot import Robot
+from toolbox.mpc.landing import landing_definition
+from toolbox.mpc.no_tilt import no_tilt_definition
+from toolbox.mpc.plan import Plan
+from toolbox.mpc.state import MpcState, References, pack_parameters
+from toolbox.mpc.tilt import tilt_definition
+from toolbox.qp.backend import QpBackend, checked, max_violation
+from toolbox.qp.casadi_conic import CasadiConicBackend
+from toolbox.qp.clarabel_backend import ClarabelBackend
+from toolbox.qp.definition import CondensedQp, QpDefinition, condense
 
 Mode = Literal["no_tilt", "tilt", "landing"]
 MODES: tuple[str, ...] = ("no_tilt", "tilt", "landing")

@@ -24,7 +24,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..exceptions import StateError
+from toolbox.exceptions import StateError
 
 PARAMETER_LAYOUT: dict[str, int] = {
     "b": 6,  # [x, ẋ, ẍ, y, ẏ, ÿ] of the base CoM

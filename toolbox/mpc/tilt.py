@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import casadi as ca
 
-from ..config import ControllerConfig
-from ..prediction import prediction_matrices, tilt_prediction
-from ..robot import Robot
-from .horizon import AxisMotion, rotate_to_frame, tilt_reach_bounds
-from .qp import ConstraintGroup, QpDefinition
-from .state import parameter_symbols
+from toolbox.model.config import ControllerConfig
+from toolbox.model.prediction import prediction_matrices, tilt_prediction
+from toolbox.model.robot import Robot
+from toolbox.mpc.horizon import AxisMotion, rotate_to_frame, tilt_reach_bounds
+from toolbox.mpc.state import parameter_symbols
+from toolbox.qp.definition import ConstraintGroup, QpDefinition
 
 
 def tilt_definition(robot: Robot, ctrl: ControllerConfig, axis: str) -> QpDefinition:

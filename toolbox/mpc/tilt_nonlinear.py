@@ -3,8 +3,9 @@
 **Model.** What changes against the linear tilt MPC (:mod:`toolbox.mpc.tilt`) is only the model that
 predicts ψ: instead of the linearised rotation (4) and relation (7), the exact rotation (3) of both
 point masses about the axis, their heights changing with ψ, the pivot moving with the base, and
-equation (1) without the paper's simplifications (:func:`toolbox.models.tilt_dynamics_along_direction`,
-i.e. :func:`toolbox.models.tilt_dynamics_exact` for a motion along the tilt direction, no second copy
+equation (1) without the paper's simplifications
+(:func:`toolbox.model.equations.tilt_dynamics_along_direction`,
+i.e. :func:`toolbox.model.equations.tilt_dynamics_exact` for a motion along the tilt direction, no second copy
 of the physics). The masses are points, as in the robot config and the reduced-model plant: the
 angular momentum about the pivot is that of their motion (their rotational inertia about the axis
 ``Σ m ((x̄ − p)² + z̄²)`` included, of which (7) keeps only ``Σ m z̄²``); no body inertia about a CoM is
@@ -89,14 +90,14 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..config import ControllerConfig
-from ..models import tilt_dynamics_along_direction
-from ..prediction import check_sampling_period, prediction_matrices
-from ..robot import Robot
-from ..solvers.casadi_conic import _DAQP_EXIT, _silenced_c_output, conic_options
-from .horizon import AxisMotion, rotate_to_frame, tilt_reach_bounds
-from .plan import Plan
-from .state import MpcState, References, pack_parameters, parameter_symbols
+from toolbox.model.config import ControllerConfig
+from toolbox.model.equations import tilt_dynamics_along_direction
+from toolbox.model.prediction import check_sampling_period, prediction_matrices
+from toolbox.model.robot import Robot
+from toolbox.mpc.horizon import AxisMotion, rotate_to_frame, tilt_reach_bounds
+from toolbox.mpc.plan import Plan
+from toolbox.mpc.state import MpcState, References, pack_parameters, parameter_symbols
+from toolbox.qp.casadi_conic import _DAQP_EXIT, _silenced_c_output, conic_options
 
 QP_BACKENDS: tuple[str, ...] = ("daqp", "qpoases")
 """QP solvers the SQP can use (CasADi conic plugins)."""
@@ -454,7 +455,7 @@ class SqpStats:
             budget spent: the real-time iteration), 'Search_Direction_Becomes_Too_Small',
             'QP_Failed' (a QP not solved: its status in :attr:`qp_status`), or an exception's text.
         iterations: SQP iterations (QP steps) taken.
-        qp_status: the status of the last QP (:data:`~toolbox.solvers.base.STATUSES`).
+        qp_status: the status of the last QP (:data:`~toolbox.qp.backend.STATUSES`).
         primal_infeasibility: largest violation of the NLP's constraints and bounds at the returned
             iterate (rad and rad/s for the continuity rows).
         step_norm: ∞-norm of the change of the primal variables over the solve.

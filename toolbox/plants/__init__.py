@@ -4,8 +4,8 @@
   exact tilt dynamics, fast and deterministic.
 """
 
-from .base import Command, PlantBackend, PlantState, Push, PushProfile
-from .reduced import ContactEvent, ReducedPlant, ReducedPlantConfig
+from toolbox.plants.base import Command, PlantBackend, PlantState, Push, PushProfile
+from toolbox.plants.reduced import ContactEvent, ReducedPlant, ReducedPlantConfig
 
 __all__ = [
     "Command",

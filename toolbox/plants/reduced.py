@@ -1,16 +1,16 @@
 """The reduced-model plant: a fast, deterministic simulation of the two-mass robot of the paper.
 
-Mechanics (written in :mod:`toolbox.models` only, evaluated here through CasADi Functions built once
+Mechanics (written in :mod:`toolbox.model.equations` only, evaluated here through CasADi Functions built once
 in the constructor):
 
 * two point masses, the base CoM ``b`` (mass m_b, height l) and the upper-body CoM ``c`` (m_c, h),
   on a rigid base with three wheels (:attr:`Robot.wheel_positions`, base frame rotated by the yaw);
 * **three wheels down**: the CoP from equation (1) with the moment of the pushes
-  (:func:`~toolbox.models.cop_general_with_push`); when it leaves the (unshrunk) support triangle
+  (:func:`~toolbox.model.equations.cop_general_with_push`); when it leaves the (unshrunk) support triangle
   across edge e the base lifts off and pivots about e;
 * **two wheels down**: ψ̈ from (1) with the CoP on the axis and the exact rotation (3) of both masses
   and of the push line, vertical motion and pivot acceleration included
-  (:func:`~toolbox.models.tilt_dynamics_exact`). The edge is the line through its two wheels
+  (:func:`~toolbox.model.equations.tilt_dynamics_exact`). The edge is the line through its two wheels
   (:attr:`Robot.support_polygon`, whose distance to the base centre may differ from the config's
   rounded ``d`` by < 1 mm); motion along the axis keeps the bar motion, the tilt is about the axis;
 * **touchdown**: when ψ comes back to 0 the impact is inelastic (ψ = ψ̇ = 0, three wheels again); the
@@ -44,11 +44,11 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from ..config import AXIS_NAMES
-from ..exceptions import ConfigError
-from ..models import cop_general_with_push, tilt_dynamics_exact
-from ..robot import Robot
-from .base import Command, PlantState, Push
+from toolbox.exceptions import ConfigError
+from toolbox.model.config import AXIS_NAMES
+from toolbox.model.equations import cop_general_with_push, tilt_dynamics_exact
+from toolbox.model.robot import Robot
+from toolbox.plants.base import Command, PlantState, Push
 
 # Layout of the integrator state x (world frame, SI).
 _B, _V, _O, _OREF, _YAW, _PSI, _PSID = slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8), 8, 9, 10

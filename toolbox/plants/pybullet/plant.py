@@ -1,6 +1,6 @@
 """A rigid-body Pepper in PyBullet that really tilts: the backend ``name = "pybullet"``.
 
-The body is the URDF of :mod:`toolbox.urdf`, built from the link table
+The body is the URDF of :mod:`toolbox.plants.pybullet.urdf`, built from the link table
 (``configs/robots/pepper_links.yaml``) and re-rooted at the mobile base ``Tibia`` (the floating base).
 Physics at 1 kHz (``timestep`` 0.001 s), DIRECT mode by default (``gui=True`` opens the viewer).
 
@@ -26,7 +26,8 @@ The three rolling directions span the plane, so the base is holonomic; the frict
 the free sideways sliding of the rollers. An optional model "rollers" (passive roller bodies) is not
 implemented (:class:`NotImplementedError`).
 
-The wheels are welded to the base and lumped with it into one link (by :func:`~toolbox.urdf.build_urdf`:
+The wheels are welded to the base and lumped with it into one link (by
+:func:`~toolbox.plants.pybullet.urdf.build_urdf`:
 PyBullet's own ``URDF_MERGE_FIXED_LINKS`` misplaces the composite CoM of a re-rooted chain); a contact
 belongs to a wheel when it lies on that wheel's sphere. The base's lateral friction is 0 (its skirt
 included) until the robot has fallen, then ``friction``.
@@ -35,7 +36,7 @@ included) until the robot has fallen, then ``friction``.
 URDF's effort limits, time constant ``joint_time_constant``, feed-forward joint velocity).
 ``Command.upper_body_velocity`` is integrated into an offset reference ``o_ref = c̄ − b̄`` (world,
 optionally clamped to the reach box of the base frame), and a damped-least-squares inverse kinematics
-(:class:`~toolbox.kinematics.LumpedChain`) gives the hip roll/pitch that put the upper-body CoM there
+(:class:`~toolbox.model.kinematics.LumpedChain`) gives the hip roll/pitch that put the upper-body CoM there
 (knee held); the joint targets are interpolated over each :meth:`PybulletPlant.step`. With the hips'
 limits the reach is about ±0.14 m forward/backward but only ±0.060 m sideways (HipRoll ±0.515 rad).
 The arms and head are held in StandInit: rigidly by default (``arm_joints="rigid"``: fixed joints
@@ -44,7 +45,7 @@ motors (``arm_joints="position"``).
 
 **Sensors**: :meth:`PybulletPlant.imu_sample` (true gyrometer and accelerometer of the base IMU),
 :meth:`~PybulletPlant.joint_positions`, :meth:`~PybulletPlant.wheel_velocities`; an estimator given to
-the constructor (:class:`StateEstimator`, e.g. :class:`toolbox.estimation.PepperStateEstimator`) is
+the constructor (:class:`StateEstimator`, e.g. :class:`toolbox.estimation.estimator.PepperStateEstimator`) is
 fed with them every ``estimator_period`` and answers :meth:`~PybulletPlant.observe` (without one,
 ``observe`` is the truth). :meth:`~PybulletPlant.upper_body_offset` is the upper body's direct
 kinematics (the IK's chain) for an estimator.
@@ -59,7 +60,8 @@ vertical) about the line through the centres of the tilt edge's two wheels (the 
 wheels), so that they are where the CoMs would be if the base were flat (equation (3) of the paper);
 velocities and accelerations by finite differences (over one physics step, and over
 ``acceleration_window``). ``tilt_axis``/``psi``/``psi_dot`` come from the base orientation through
-:func:`~toolbox.tilt_axis.select_tilt_axis` and :func:`~toolbox.tilt_axis.tilt_rate_about` (None and
+:func:`~toolbox.control.tilt_axis.select_tilt_axis` and :func:`~toolbox.control.tilt_axis.tilt_rate_about`
+(None and
 zeros while the three wheels are on the ground). ``wheels_in_contact``: normal force above
 ``contact_threshold``. ``fallen`` (latched): base tilt beyond ``fallen_angle`` or any other part of the
 robot on the ground; the wheels then stop driving.
@@ -91,10 +93,11 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from ..config import AXIS_NAMES
-from ..estimation import AxisSelector
-from ..exceptions import ConfigError
-from ..kinematics import (
+from toolbox.control.tilt_axis import tilt_axis_direction
+from toolbox.estimation.estimator import AxisSelector
+from toolbox.exceptions import ConfigError
+from toolbox.model.config import AXIS_NAMES
+from toolbox.model.kinematics import (
     DEFAULT_LINKS_PATH,
     LinkTable,
     LumpedChain,
@@ -106,11 +109,10 @@ from ..kinematics import (
     mass_center,
     point_in_frame,
 )
-from ..robot import Robot
-from ..tilt_axis import tilt_axis_direction
-from ..urdf import build_urdf
-from .base import Command, PlantState, Push
-from .reduced import ContactEvent
+from toolbox.model.robot import Robot
+from toolbox.plants.base import Command, PlantState, Push
+from toolbox.plants.pybullet.urdf import build_urdf
+from toolbox.plants.reduced import ContactEvent
 
 LEG_JOINTS = ("HipRoll", "HipPitch", "KneePitch")
 
@@ -287,7 +289,7 @@ class StateEstimator(Protocol):
     * ``initialize(state)``: by :meth:`PybulletPlant.reset` after ``reset()``, with the true state at
       t = 0 (the known starting pose an odometry integrates from).
 
-    :class:`toolbox.estimation.PepperStateEstimator` is the estimator from the robot's sensors.
+    :class:`toolbox.estimation.estimator.PepperStateEstimator` is the estimator from the robot's sensors.
     """
 
     def update(
@@ -364,13 +366,13 @@ def _trig_basis_derivative(q, k: int) -> list[float]:
 
 
 class _ChainOffset:
-    """The horizontal CoM of a :class:`~toolbox.kinematics.LumpedChain` as an exact trigonometric
+    """The horizontal CoM of a :class:`~toolbox.model.kinematics.LumpedChain` as an exact trigonometric
     polynomial of its joints, for the IK and the direct kinematics at the control rate.
 
     Every lumped group's frame is a product of constant transforms and of one rotation ``R(a, ±q_k)``
     per revolute joint on its path, each linear in (1, cos q_k, sin q_k) (Rodrigues), so the CoM is
     ``Cᵀ φ(q)`` with φ = :func:`_trig_basis`. ``C`` is interpolated from the chain's own
-    :meth:`~toolbox.kinematics.LumpedChain.com` at the 3ⁿ grid angles {0, 2π/3, 4π/3}ⁿ (an invertible
+    :meth:`~toolbox.model.kinematics.LumpedChain.com` at the 3ⁿ grid angles {0, 2π/3, 4π/3}ⁿ (an invertible
     system) and checked at random postures; the kinematics stay those of the chain (none are written
     here). If the check fails (e.g. a prismatic joint), ``exact`` is False and the chain is evaluated.
 
@@ -475,7 +477,8 @@ class PybulletPlant:
 
     Attributes:
         name: 'pybullet'.
-        table: the link table; ``geometry``: its :class:`~toolbox.kinematics.BaseGeometry` in the posture.
+        table: the link table; ``geometry``: its :class:`~toolbox.model.kinematics.BaseGeometry` in the
+        posture.
         wheel_normal_forces: normal force of each wheel, N (current).
         events: lift-offs, touchdowns and the fall since the last reset
             (:class:`~toolbox.plants.reduced.ContactEvent`; touchdown ``psi_dot`` is the tilt rate just

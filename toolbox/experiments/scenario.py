@@ -27,8 +27,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .campaign import CampaignSpec
-from .config import (
+from toolbox.exceptions import ConfigError
+from toolbox.experiments.campaign import CampaignSpec
+from toolbox.model.config import (
     ControllerConfig,
     RobotConfig,
     _format_validation_error,
@@ -36,7 +37,6 @@ from .config import (
     parse_controller,
     read_yaml,
 )
-from .exceptions import ConfigError
 
 BACKEND_NAMES: tuple[str, ...] = ("reduced", "pybullet")
 
@@ -85,7 +85,8 @@ class ScenarioSpec(_Strict):
     reference: ReferenceSpec = Field(default_factory=ReferenceSpec)
     pushes: list[PushSpec] = Field(default_factory=list, description="External pushes.")
     campaign: CampaignSpec | None = Field(
-        default=None, description="Many runs of this scenario (see toolbox.campaign); null for one run."
+        default=None,
+        description="Many runs of this scenario (see toolbox.experiments.campaign); null for one run.",
     )
 
     @model_validator(mode="after")

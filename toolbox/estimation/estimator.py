@@ -4,12 +4,12 @@
   sensor into gyrometer and accelerometer samples (white noise, constant bias, sample-and-hold at the
   sensor rate), deterministically from a seed.
 * :class:`TiltEstimator`: the paper's observer. The tilt angle ψ comes from Madgwick's filter [18]
-  (:mod:`toolbox.madgwick`), the tilt rate ψ̇ directly from the gyrometers, and ψ̈ from a numerical
+  (:mod:`toolbox.estimation.madgwick`), the tilt rate ψ̇ directly from the gyrometers, and ψ̈ from a numerical
   derivative of the gyrometer rate behind a first-order low-pass filter. The tilt axis is the edge of
-  the support triangle selected by :func:`toolbox.tilt_axis.select_tilt_axis` on the filter's up
+  the support triangle selected by :func:`toolbox.control.tilt_axis.select_tilt_axis` on the filter's up
   direction (:class:`AxisSelector`: the same rule on plain floats).
 * :class:`PepperStateEstimator`: the whole state the controller sees on the PyBullet backend
-  (:class:`~toolbox.plants.pybullet_plant.PybulletPlant`'s estimator): the tilt from the IMU through
+  (:class:`~toolbox.plants.pybullet.plant.PybulletPlant`'s estimator): the tilt from the IMU through
   :class:`ImuModel` and :class:`TiltEstimator`, the base motion by wheel odometry, the upper body by
   direct kinematics of the joint encoders. Options in :class:`PepperEstimatorConfig`.
 
@@ -27,11 +27,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .exceptions import ConfigError
-from .madgwick import DEFAULT_BETA, MadgwickFilter, up_from_quaternion
-from .plants.base import PlantState
-from .robot import Robot
-from .tilt_axis import tilt_axis_direction
+from toolbox.control.tilt_axis import tilt_axis_direction
+from toolbox.estimation.madgwick import DEFAULT_BETA, MadgwickFilter, up_from_quaternion
+from toolbox.exceptions import ConfigError
+from toolbox.model.robot import Robot
+from toolbox.plants.base import PlantState
 
 DEFAULT_PSI_DDOT_CUTOFF_HZ = 10.0
 """Cutoff of the first-order low-pass filter on the differentiated gyrometer rate, Hz.
@@ -87,7 +87,7 @@ def _low_pass_gain(cutoff_hz: float, dt: float) -> float:
 
 
 class AxisSelector:
-    """:func:`~toolbox.tilt_axis.select_tilt_axis` on plain floats, for loops at the sensor or control
+    """:func:`~toolbox.control.tilt_axis.select_tilt_axis` on plain floats, for loops at the sensor or control
     rate (the same rule; the public function's input checks cost ~50 µs a call).
 
     Args:
@@ -98,7 +98,7 @@ class AxisSelector:
         self.normals = {name: tuple(float(v) for v in robot.axis(name).normal) for name in robot.tilt_axes}
 
     def angle_about(self, axis: str, up: tuple[float, float, float]) -> float:
-        """:func:`~toolbox.tilt_axis.tilt_angle_about` for a unit ``up`` (base frame)."""
+        """:func:`~toolbox.control.tilt_axis.tilt_angle_about` for a unit ``up`` (base frame)."""
         nx, ny = self.normals[axis]
         return math.atan2(-(nx * up[0] + ny * up[1]), up[2])
 
@@ -302,15 +302,16 @@ class TiltEstimator:
     """Tilt axis, ψ, ψ̇ and ψ̈ from base-IMU samples (the observer of section VI).
 
     Per sample: Madgwick's filter gives the world up in the base frame, and
-    :func:`~toolbox.tilt_axis.select_tilt_axis` the edge and ψ from it. ψ̇ = ω·u is the measured
+    :func:`~toolbox.control.tilt_axis.select_tilt_axis` the edge and ψ from it. ψ̇ = ω·u is the measured
     angular velocity ω (optionally low-passed) along the edge direction u of
-    :func:`~toolbox.tilt_axis.tilt_axis_direction`. ψ̈ = ω̇·u, with ω̇ the backward difference of the
+    :func:`~toolbox.control.tilt_axis.tilt_axis_direction`. ψ̈ = ω̇·u, with ω̇ the backward difference of the
     raw gyrometer vector low-passed at ``psi_ddot_cutoff_hz``: differentiating the vector, fixed in the
     base frame like u, keeps the filter state continuous when the selected edge changes.
 
     Args:
         robot: the robot (tilt axes in the base frame).
-        beta: Madgwick gain β, rad/s (≥ 0); :data:`toolbox.madgwick.DEFAULT_BETA` = 0.033 suggested.
+        beta: Madgwick gain β, rad/s (≥ 0); :data:`toolbox.estimation.madgwick.DEFAULT_BETA` = 0.033
+        suggested.
         sample_period: nominal IMU period, s (> 0), the filter's default step; each step uses the
             difference of the times given to :meth:`update`.
         rate_filter_cutoff_hz: cutoff of a first-order low-pass filter on ω for ψ̇, Hz (> 0), or None
@@ -318,7 +319,7 @@ class TiltEstimator:
         psi_ddot_cutoff_hz: cutoff of the low-pass filter on the differentiated rate, Hz (> 0);
             see :data:`DEFAULT_PSI_DDOT_CUTOFF_HZ`.
         angle_tolerance: ψ below which the base is taken as flat, rad (≥ 0); see
-            :data:`DEFAULT_ANGLE_TOLERANCE` and :func:`~toolbox.tilt_axis.select_tilt_axis`.
+            :data:`DEFAULT_ANGLE_TOLERANCE` and :func:`~toolbox.control.tilt_axis.select_tilt_axis`.
         initial_quaternion: orientation ``[w, x, y, z]`` of the base in the world at the first sample;
             None (default) aligns the filter on the first accelerometer sample (robot at rest).
 
@@ -338,7 +339,7 @@ class TiltEstimator:
         initial_quaternion: np.ndarray | None = None,
     ):
         if not isinstance(robot, Robot):
-            raise ValueError(f"robot must be a toolbox.robot.Robot, got {type(robot).__name__}")
+            raise ValueError(f"robot must be a toolbox.model.robot.Robot, got {type(robot).__name__}")
         self.robot = robot
         self.filter = MadgwickFilter(beta, sample_period, initial_quaternion)
         self.sample_period = self.filter.sample_period
@@ -430,7 +431,8 @@ class PepperEstimatorConfig:
         imu_noise: the IMU's errors and output rate; default :class:`ImuNoise` (MPU-6500 class after
             calibration, 100 Hz: one fresh sample per 10 ms update).
         seed: seed of the IMU noise (integer ≥ 0), default 0: runs are deterministic.
-        beta: Madgwick gain β, rad/s (≥ 0), default :data:`toolbox.madgwick.DEFAULT_BETA` = 0.033. The
+        beta: Madgwick gain β, rad/s (≥ 0), default :data:`toolbox.estimation.madgwick.DEFAULT_BETA` =
+        0.033. The
             accelerometer pulls the estimated up at 2β rad/s at most toward its own up, which the base's
             accelerations (up to 4 m/s²: 0.4 rad of apparent tilt) and a tilt's lever arm move.
         accelerometer_compensation: True (default) to remove the base acceleration known from the
@@ -519,8 +521,8 @@ class PepperEstimatorConfig:
 
 class PepperStateEstimator:
     """The state the controller sees on the PyBullet backend, from the robot's sensors only (section
-    VI of the paper): the :class:`~toolbox.plants.pybullet_plant.StateEstimator` of
-    :class:`~toolbox.plants.pybullet_plant.PybulletPlant`.
+    VI of the paper): the :class:`~toolbox.plants.pybullet.plant.StateEstimator` of
+    :class:`~toolbox.plants.pybullet.plant.PybulletPlant`.
 
     Give it to the plant (``PybulletPlant(robot, config, estimator=PepperStateEstimator(robot))``): the
     plant calls :meth:`attach` once (its wheel geometry, update period and upper-body kinematics),
@@ -547,7 +549,7 @@ class PepperStateEstimator:
        filtered derivative), with the odometry's base acceleration removed from the accelerometer
        (``accelerometer_compensation``).
     4. **Upper body**: c̄ − b̄ by direct kinematics of the joint encoders (the plant's
-       :meth:`~toolbox.plants.pybullet_plant.PybulletPlant.upper_body_offset`, the chain of its IK: the
+       :meth:`~toolbox.plants.pybullet.plant.PybulletPlant.upper_body_offset`, the chain of its IK: the
        leg joints outside ``ik_joints`` are taken at the posture), turned into the world by the
        estimated yaw; its rate by a filtered backward difference.
 
@@ -569,7 +571,7 @@ class PepperStateEstimator:
 
     def __init__(self, robot: Robot, config: PepperEstimatorConfig | None = None):
         if not isinstance(robot, Robot):
-            raise ValueError(f"robot must be a toolbox.robot.Robot, got {type(robot).__name__}")
+            raise ValueError(f"robot must be a toolbox.model.robot.Robot, got {type(robot).__name__}")
         if not isinstance(config, (PepperEstimatorConfig, type(None))):
             raise ValueError(f"config must be a PepperEstimatorConfig or None, got {config!r}")
         self.robot = robot

@@ -29,14 +29,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import AXIS_NAMES, ControllerConfig
-from .impact import ImpactPrediction, make_impact_estimator
-from .mpc.plan import Plan
-from .mpc.solve_mpc import Mpc, build_mpc
-from .mpc.state import MpcState, References
-from .plants.base import Command, PlantState
-from .robot import Robot
-from .supervisor import FALLEN, LANDING, NO_TILT, TILT, Supervisor
+from toolbox.control.impact import ImpactPrediction, make_impact_estimator
+from toolbox.control.supervisor import FALLEN, LANDING, NO_TILT, TILT, Supervisor
+from toolbox.model.config import AXIS_NAMES, ControllerConfig
+from toolbox.model.robot import Robot
+from toolbox.mpc.plan import Plan
+from toolbox.mpc.solve_mpc import Mpc, build_mpc
+from toolbox.mpc.state import MpcState, References
+from toolbox.plants.base import Command, PlantState
 
 
 @dataclass
@@ -103,7 +103,7 @@ def build_mode_mpc(
     """The MPC of one mode as the controller builds it: the tilt MPC follows ``config.tilt.model``
     (:class:`~toolbox.mpc.tilt_nonlinear.NonlinearTiltMpc` for 'nonlinear', same interface)."""
     if mode == "tilt" and config.tilt.model == "nonlinear":
-        from .mpc.tilt_nonlinear import build_nonlinear_tilt_mpc
+        from toolbox.mpc.tilt_nonlinear import build_nonlinear_tilt_mpc
 
         if axis is None:
             raise ValueError("axis must be one of ['front', 'left', 'right'] for mode 'tilt', got None")

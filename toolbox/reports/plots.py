@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from .supervisor import STATES  # noqa: E402
+from toolbox.control.supervisor import STATES  # noqa: E402
 
 STATE_COLOURS = {"no_tilt": "#ffffff", "tilt": "#ffd8a8", "landing": "#c3e6cb", "fallen": "#f5b7b1"}
 

@@ -31,9 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import ConfigError
+from toolbox.exceptions import ConfigError
 
-DEFAULT_LINKS_PATH = Path(__file__).resolve().parents[1] / "configs" / "robots" / "pepper_links.yaml"
+DEFAULT_LINKS_PATH = Path(__file__).resolve().parents[2] / "configs" / "robots" / "pepper_links.yaml"
 """The shipped link table of Pepper (part of the repository, never the reference material)."""
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
@@ -496,7 +496,7 @@ def parse_link_table(data: Any, source: str = "link table", path: Path | None = 
 
 def load_link_table(path: str | Path = DEFAULT_LINKS_PATH) -> LinkTable:
     """Load and validate a link table YAML (default: the shipped ``configs/robots/pepper_links.yaml``)."""
-    from .config import read_yaml
+    from toolbox.model.config import read_yaml
 
     p = Path(path)
     return parse_link_table(read_yaml(p, "link table"), str(p), p)
@@ -647,7 +647,7 @@ class BaseGeometry:
 
     def wheel_positions_from_base_com(self) -> dict[str, np.ndarray]:
         """Wheel contact points (x, y) relative to the ground projection of the base CoM, m (the base
-        frame of :class:`~toolbox.config.RobotConfig`)."""
+        frame of :class:`~toolbox.model.config.RobotConfig`)."""
         return {w: p[:2] - self.base_com[:2] for w, p in self.wheel_contacts.items()}
 
     def edge_distance(self, wheel_a: str, wheel_b: str, origin: np.ndarray | None = None) -> float:

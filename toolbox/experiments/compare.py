@@ -7,9 +7,9 @@ recorded state where the robot is tilted about one edge with no push acting, pre
 horizon with
 
 * **linear**: relation (7) (the model of the tilt MPC, coefficients from
-  :func:`toolbox.models.tilt_relation_coefficients`);
+  :func:`toolbox.model.equations.tilt_relation_coefficients`);
 * **exact**: the exact rotation (3) of both masses with vertical motion and pivot acceleration
-  (:func:`toolbox.models.tilt_dynamics_exact`, the model of the reduced plant and of the nonlinear
+  (:func:`toolbox.model.equations.tilt_dynamics_exact`, the model of the reduced plant and of the nonlinear
   tilt MPC),
 
 both driven by the *recorded* bar motion of the base and the upper body (the same input sequence), and
@@ -30,11 +30,11 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from . import atomic
-from .config import AXIS_NAMES
-from .impact import make_impact_estimator
-from .models import tilt_dynamics_exact, tilt_relation_coefficients
-from .robot import Robot
+from toolbox import atomic
+from toolbox.control.impact import make_impact_estimator
+from toolbox.model.config import AXIS_NAMES
+from toolbox.model.equations import tilt_dynamics_exact, tilt_relation_coefficients
+from toolbox.model.robot import Robot
 
 
 @dataclass(frozen=True)
@@ -371,7 +371,7 @@ def _figures(result: dict[str, Any]) -> dict[str, bytes]:
 
 
 def _png(fig) -> bytes:
-    from .plots import figure_png
+    from toolbox.reports.plots import figure_png
 
     return figure_png(fig, dpi=100)
 
@@ -542,10 +542,10 @@ def run_comparison(
 
     The true motion is recorded ``fine_substeps`` times per control period (2 ms with the paper
     config), so that the models are driven by the recorded inputs at that resolution."""
-    from .campaign import expand_runs
-    from .plants.base import Push
-    from .runner import run_scenario
-    from .scenario import parse_scenario
+    from toolbox.experiments.campaign import expand_runs
+    from toolbox.experiments.runner import run_scenario
+    from toolbox.experiments.scenario import parse_scenario
+    from toolbox.plants.base import Push
 
     if scenario.spec.campaign is not None:
         items = [
@@ -560,7 +560,7 @@ def run_comparison(
         from tqdm import tqdm
 
         iterator = tqdm(items, desc="compare", unit="run")
-    from .campaign import mpcs_for
+    from toolbox.experiments.campaign import mpcs_for
 
     for name, sc in iterator:
         # MPCs condensed once per configuration (campaign variants have different controller configs)
@@ -580,8 +580,8 @@ def run_comparison(
 def _append_closed_loop(scenario, backend: str, out: Path, progress: bool) -> dict[str, Path]:
     """Run the campaign's controller variants (resumable) and add the closed-loop comparison — a table
     per controller and the recovery maps — to the same report (Markdown and HTML)."""
-    from .campaign import run_campaign
-    from .campaign_report import comparison_report
+    from toolbox.experiments.campaign import run_campaign
+    from toolbox.reports.campaign_report import comparison_report
 
     summaries = run_campaign(
         scenario.data, scenario.path, scenario.spec.campaign, out / "closed_loop", backend, progress=progress

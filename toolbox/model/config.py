@@ -24,7 +24,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .exceptions import ConfigError
+from toolbox.exceptions import ConfigError
 
 AXIS_NAMES: tuple[str, ...] = ("front", "left", "right")
 """Names of the three tilt axes (edges of the support triangle)."""

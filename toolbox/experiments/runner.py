@@ -37,16 +37,16 @@ from typing import Any
 
 import numpy as np
 
-from . import atomic
-from .config import AXIS_NAMES
-from .controller import Controller, MpcSet
-from .exceptions import ToolboxError
-from .mpc.plan import FALLBACKS
-from .mpc.state import References
-from .plants.base import PlantBackend, Push
-from .robot import Robot
-from .scenario import Scenario
-from .supervisor import STATES
+from toolbox import atomic
+from toolbox.control.controller import Controller, MpcSet
+from toolbox.control.supervisor import STATES
+from toolbox.exceptions import ToolboxError
+from toolbox.experiments.scenario import Scenario
+from toolbox.model.config import AXIS_NAMES
+from toolbox.model.robot import Robot
+from toolbox.mpc.plan import FALLBACKS
+from toolbox.mpc.state import References
+from toolbox.plants.base import PlantBackend, Push
 
 AXIS_CODE = {None: -1, **{a: i for i, a in enumerate(AXIS_NAMES)}}
 STATE_CODE = {s: i for i, s in enumerate(STATES)}
@@ -59,28 +59,30 @@ def make_plant(name: str, robot: Robot, **options: Any) -> PlantBackend:
     'reduced': ``options`` are :class:`~toolbox.plants.reduced.ReducedPlant`'s arguments.
 
     'pybullet': the controller sees the state estimated from the robot's sensors by default
-    (:class:`~toolbox.estimation.PepperStateEstimator`: IMU with noise → Madgwick tilt, wheel odometry,
+    (:class:`~toolbox.estimation.estimator.PepperStateEstimator`: IMU with noise → Madgwick tilt, wheel
+    odometry,
     direct kinematics; the truth is still logged beside it). Options:
 
     * ``estimator``: True (default) for that estimator with its default options, a
-      :class:`~toolbox.estimation.PepperEstimatorConfig` or a mapping of its fields (``imu_noise`` may
-      be a mapping of :class:`~toolbox.estimation.ImuNoise` fields) for other options, False or None
+      :class:`~toolbox.estimation.estimator.PepperEstimatorConfig` or a mapping of its fields
+      (``imu_noise`` may
+      be a mapping of :class:`~toolbox.estimation.estimator.ImuNoise` fields) for other options, False or None
       for the truth (no estimator), or any object with the plant's ``StateEstimator`` interface;
-    * ``config``: a :class:`~toolbox.plants.pybullet_plant.PybulletPlantConfig`;
+    * ``config``: a :class:`~toolbox.plants.pybullet.plant.PybulletPlantConfig`;
     * any field of ``PybulletPlantConfig`` (e.g. ``gui=True``), applied on top of ``config``.
     """
     if name == "reduced":
-        from .plants.reduced import ReducedPlant
+        from toolbox.plants.reduced import ReducedPlant
 
         return ReducedPlant(robot, **options)
     if name == "pybullet":
         try:
-            from .plants.pybullet_plant import PybulletPlant, PybulletPlantConfig
+            from toolbox.plants.pybullet.plant import PybulletPlant, PybulletPlantConfig
         except ImportError as exc:
             raise ToolboxError(f"backend 'pybullet' is not available: {exc}") from None
         import dataclasses
 
-        from .estimation import ImuNoise, PepperEstimatorConfig, PepperStateEstimator
+        from toolbox.estimation.estimator import ImuNoise, PepperEstimatorConfig, PepperStateEstimator
 
         options = dict(options)
         estimator = options.pop("estimator", True)
@@ -143,7 +145,7 @@ def run_scenario(
 ) -> RunResult:
     """Run ``scenario`` on ``backend`` (default: the scenario's); see the module docstring.
 
-    ``mpcs`` (from :func:`toolbox.controller.build_mpcs` for the scenario's robot and controller
+    ``mpcs`` (from :func:`toolbox.control.controller.build_mpcs` for the scenario's robot and controller
     config) skips building the MPCs, e.g. for many runs of one configuration. With ``fine_substeps``
     > 1 the plant is stepped that many times per control period (the command held) and its true state
     is also recorded at each sub-step (``RunResult.fine_log``: t, b, c, yaw, psi, psi_dot, tilt_axis,
@@ -386,7 +388,7 @@ def summarize(
 
 def write_results(result: RunResult, scenario: Scenario, out_dir: str | Path) -> dict[str, Path]:
     """Write ``summary.json``, ``log.npz`` and ``plots.png`` into ``out_dir`` (atomically each)."""
-    from .plots import plot_run
+    from toolbox.reports.plots import plot_run
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .exceptions import StateError
-from .robot import Robot
+from toolbox.exceptions import StateError
+from toolbox.model.robot import Robot
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """The interface every QP backend answers, and the checks applied to every answer.
 
-A backend is built once for a :class:`~toolbox.mpc.qp.CondensedQp` and then called with the
+A backend is built once for a :class:`~toolbox.qp.definition.CondensedQp` and then called with the
 parameter vector of each control step. It never raises on a solver failure: it returns a
 :class:`QpResult` whose ``success`` is False and whose ``status`` says why.
 """
@@ -12,7 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ..mpc.qp import CondensedQp
+from toolbox.qp.definition import CondensedQp
 
 STATUSES = ("optimal", "infeasible", "max_iterations", "numerical_error", "constraint_violation", "failed")
 """What a backend may report: the first means success, the others are failures."""

@@ -1,4 +1,4 @@
-"""Robot quantities derived once from a :class:`~toolbox.config.RobotConfig`.
+"""Robot quantities derived once from a :class:`~toolbox.model.config.RobotConfig`.
 
 * the two-mass parameters of the reduced models;
 * the support polygon (the wheel triangle) as half-planes ``A_i · q ≤ b_i`` in the base frame,
@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import AXIS_NAMES, RobotConfig
-from .models import TwoMassParameters
+from toolbox.model.config import AXIS_NAMES, RobotConfig
+from toolbox.model.equations import TwoMassParameters
 
 
 @dataclass(frozen=True)

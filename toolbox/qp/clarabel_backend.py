@@ -17,9 +17,9 @@ import clarabel
 import numpy as np
 from scipy import sparse
 
-from ..config import SolverConfig
-from ..mpc.qp import CondensedQp
-from .base import QpResult, max_violation
+from toolbox.model.config import SolverConfig
+from toolbox.qp.backend import QpResult, max_violation
+from toolbox.qp.definition import CondensedQp
 
 
 class ClarabelBackend:

@@ -15,9 +15,9 @@ import sys
 import casadi as ca
 import numpy as np
 
-from ..config import SolverConfig
-from ..mpc.qp import CondensedQp
-from .base import QpResult
+from toolbox.model.config import SolverConfig
+from toolbox.qp.backend import QpResult
+from toolbox.qp.definition import CondensedQp
 
 _DAQP_EXIT = {  # DAQP's own exit flags (CasADi reports most of them as SOLVER_RET_UNKNOWN)
     1: "optimal",
@@ -147,7 +147,7 @@ class CasadiConicBackend:
             return {}
 
     def _status(self, stats: dict) -> str:
-        """One of :data:`~toolbox.solvers.base.STATUSES` from the conic's statistics."""
+        """One of :data:`~toolbox.qp.backend.STATUSES` from the conic's statistics."""
         if stats.get("success", False):
             return "optimal"
         status = _UNIFIED.get(str(stats.get("unified_return_status", "")), "failed")

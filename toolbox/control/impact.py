@@ -4,7 +4,7 @@ An estimator looks at the current tilt state about one tilt axis, ``psi`` (rad, 
 positive toward the axis' outward normal as in Fig. 3) and ``psi_dot`` (rad/s), assumes the robot is
 left to gravity (no control, no push) and predicts whether the tilt angle returns to zero
 ("touchdown" of the lifted wheel) and, if so, the tilt rate at that instant (rad/s, ≤ 0). The
-supervisor of Fig. 4 (:mod:`toolbox.supervisor`) compares it with the safety limit ψ̇_lim.
+supervisor of Fig. 4 (:mod:`toolbox.control.supervisor`) compares it with the safety limit ψ̇_lim.
 
 Two estimators are provided:
 
@@ -26,9 +26,9 @@ from typing import Protocol
 
 import casadi as ca
 
-from .exceptions import ConfigError, StateError
-from .models import TwoMassParameters, passive_tilt_acceleration_paper, tilt_rotation
-from .robot import Robot
+from toolbox.exceptions import ConfigError, StateError
+from toolbox.model.equations import TwoMassParameters, passive_tilt_acceleration_paper, tilt_rotation
+from toolbox.model.robot import Robot
 
 IMPACT_ESTIMATOR_KINDS: tuple[str, ...] = ("paper", "exact_rotation")
 """Allowed values of ``kind`` in :func:`make_impact_estimator` (and of the config's ``impact_estimator``)."""
@@ -163,7 +163,8 @@ class ExactRotationImpactEstimator:
 
     Both bodies keep their bar positions (no control): along the tilt direction the base CoM is at
     ``b̄ = 0`` with height ``l`` and the upper-body CoM at ``c̄ = upper_body_offset`` with height ``h``;
-    the axis is at ``p^x = b̄ + d`` (6). Each point follows (3) (:func:`toolbox.models.tilt_rotation`),
+    the axis is at ``p^x = b̄ + d`` (6). Each point follows (3)
+    (:func:`toolbox.model.equations.tilt_rotation`),
     so its distance ``r_i`` to the axis is constant and the system is a rigid pendulum about a fixed
     pivot:
 

@@ -33,8 +33,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from . import atomic
-from .exceptions import ConfigError, ToolboxError
+from toolbox import atomic
+from toolbox.exceptions import ConfigError, ToolboxError
 
 CALIBRATION_QUANTITIES = ("psi_dot_d",)
 
@@ -134,7 +134,7 @@ def set_path(data: dict[str, Any], path: str, value: Any) -> None:
 
 def expand_runs(base: dict[str, Any], spec: CampaignSpec) -> list[tuple[RunSpec, dict[str, Any]]]:
     """Each run with its full scenario dict (campaign section removed)."""
-    from .scenario import deep_merge
+    from toolbox.experiments.scenario import deep_merge
 
     base = {k: v for k, v in base.items() if k != "campaign"}
     out: list[tuple[RunSpec, dict[str, Any]]] = []
@@ -191,8 +191,8 @@ _MPC_CACHE: dict[str, Any] = {}  # per worker process: MPCs condensed once per c
 
 def mpcs_for(scenario, backend_mpc: str | None = None):
     """The MPCs of a scenario's robot and controller config, condensed once per process and config."""
-    from .controller import build_mpcs
-    from .robot import Robot
+    from toolbox.control.controller import build_mpcs
+    from toolbox.model.robot import Robot
 
     key = scenario.robot_config.model_dump_json() + scenario.controller_config.model_dump_json()
     if key not in _MPC_CACHE:
@@ -222,8 +222,8 @@ def calibrate_force(data: dict[str, Any], path: Path, cal: CalibrateSpec, backen
     counts as too strong. Returns the force found, the achieved value, the number of trials and
     whether the tolerance was met.
     """
-    from .runner import run_scenario
-    from .scenario import parse_scenario
+    from toolbox.experiments.runner import run_scenario
+    from toolbox.experiments.scenario import parse_scenario
 
     pushes = data.get("pushes") or []
     if not pushes:
@@ -264,8 +264,8 @@ def calibrate_force(data: dict[str, Any], path: Path, cal: CalibrateSpec, backen
 
 def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
     """Calibrate (if asked), run, and write one run's results; returns its summary (worker entry)."""
-    from .runner import run_scenario, write_results
-    from .scenario import parse_scenario
+    from toolbox.experiments.runner import run_scenario, write_results
+    from toolbox.experiments.scenario import parse_scenario
 
     run = RunSpec.model_validate(payload["run"])
     data, path, backend = payload["scenario"], Path(payload["path"]), payload["backend"]
@@ -304,7 +304,7 @@ def run_campaign(
     Runs go to a local process pool of ``workers`` processes (default: the spec's, else the cores),
     or, with ``dask`` (or the spec's ``dask``) the address of a Dask scheduler, to that cluster.
     """
-    from .scenario import parse_scenario
+    from toolbox.experiments.scenario import parse_scenario
 
     runs = expand_runs(scenario_data, spec)
     payloads, done = [], {}
@@ -391,14 +391,14 @@ def write_campaign_report(
     summaries: list[dict[str, Any]], spec: CampaignSpec, scenario: dict, out: Path
 ) -> None:
     """``results.json``, ``report.md`` and ``report.png`` of a campaign."""
-    from .campaign_report import fig8_report, table_report
+    from toolbox.reports.campaign_report import fig8_report, table_report
 
     out.mkdir(parents=True, exist_ok=True)
     atomic.write_json(out / "results.json", summaries)
     if spec.report == "fig8":
         md, png = fig8_report(summaries, scenario)
     elif spec.report == "comparison":
-        from .campaign_report import comparison_report
+        from toolbox.reports.campaign_report import comparison_report
 
         md, png = comparison_report(summaries, scenario)
     else:
@@ -410,7 +410,7 @@ def write_campaign_report(
 def load_campaign_spec(data: dict[str, Any], source: str) -> CampaignSpec:
     from pydantic import ValidationError
 
-    from .config import _format_validation_error
+    from toolbox.model.config import _format_validation_error
 
     try:
         return CampaignSpec.model_validate(data)

@@ -10,9 +10,9 @@ States:
 Inputs of :meth:`Supervisor.update` at each control step: the time ``t`` (s, non-decreasing), the tilt
 angle ``psi`` (rad, ≥ 0) and rate ``psi_dot`` (rad/s, > 0 tilting further) about the tilt axis
 ``axis`` ('front' | 'left' | 'right', or None when the base is flat), e.g. from
-:func:`toolbox.tilt_axis.select_tilt_axis` and :func:`toolbox.tilt_axis.tilt_rate_about`.
+:func:`toolbox.control.tilt_axis.select_tilt_axis` and :func:`toolbox.control.tilt_axis.tilt_rate_about`.
 
-Rules (thresholds of :class:`~toolbox.config.SupervisorConfig`; ψ̇_l = ``psi_dot_direct``, ψ̇_lim =
+Rules (thresholds of :class:`~toolbox.model.config.SupervisorConfig`; ψ̇_l = ``psi_dot_direct``, ψ̇_lim =
 ``psi_dot_impact_limit``; "unsafe" = the impact estimator of the axis predicts no touchdown, or a
 touchdown rate with |ψ̇_td| above the limit):
 
@@ -48,9 +48,9 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from .config import AXIS_NAMES, SupervisorConfig
-from .exceptions import StateError
-from .impact import ImpactEstimator, ImpactPrediction
+from toolbox.control.impact import ImpactEstimator, ImpactPrediction
+from toolbox.exceptions import StateError
+from toolbox.model.config import AXIS_NAMES, SupervisorConfig
 
 NO_TILT = "no_tilt"
 TILT = "tilt"

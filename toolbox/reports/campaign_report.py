@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .plots import figure_png  # noqa: E402
+from toolbox.reports.plots import figure_png  # noqa: E402
 
 METRICS = (
     ("l_r", "l_r [m]"),

@@ -2,7 +2,8 @@
 tilt direction with the ground, the two wheels' edge, the base and upper-body CoMs, the push arrow and
 the supervisor state. GIF through Pillow (shipped with matplotlib); MP4 when ffmpeg is installed.
 
-The tilted positions of the two CoMs come from the exact rotation (3) (:func:`toolbox.models.tilt_rotation`).
+The tilted positions of the two CoMs come from the exact rotation (3)
+(:func:`toolbox.model.equations.tilt_rotation`).
 """
 
 from __future__ import annotations
@@ -19,11 +20,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 
-from .config import AXIS_NAMES  # noqa: E402
-from .exceptions import ToolboxError  # noqa: E402
-from .models import tilt_rotation  # noqa: E402
-from .robot import Robot  # noqa: E402
-from .supervisor import STATES  # noqa: E402
+from toolbox.control.supervisor import STATES  # noqa: E402
+from toolbox.exceptions import ToolboxError  # noqa: E402
+from toolbox.model.config import AXIS_NAMES  # noqa: E402
+from toolbox.model.equations import tilt_rotation  # noqa: E402
+from toolbox.model.robot import Robot  # noqa: E402
 
 
 def _main_axis(log: dict[str, np.ndarray]) -> str:

@@ -22,8 +22,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .exceptions import ModelError
-from .models import TiltRelationCoefficients, TwoMassParameters, tilt_relation_coefficients
+from toolbox.exceptions import ModelError
+from toolbox.model.equations import TiltRelationCoefficients, TwoMassParameters, tilt_relation_coefficients
 
 
 def jerk_integrator(T: float) -> ca.Function:
