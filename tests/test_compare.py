@@ -10,7 +10,6 @@ from toolbox.experiments.compare import compare_logs, summarize_comparison, writ
 from toolbox.experiments.runner import run_scenario
 from toolbox.experiments.scenario import load_scenario
 from toolbox.model.robot import Robot
-from toolbox.plants.base import Push
 
 from .conftest import SCENARIOS
 
@@ -19,7 +18,7 @@ from .conftest import SCENARIOS
 def medium_result(paper_mpcs):
     sc = load_scenario(SCENARIOS / "medium_push.yaml")
     run = run_scenario(sc, backend="reduced", mpcs=paper_mpcs, fine_substeps=10)
-    pushes = [Push(tuple(p.force), p.height, p.start, p.duration, p.profile) for p in sc.spec.pushes]
+    pushes = list(sc.spec.pushes)
     robot = Robot(sc.robot_config)
     return robot, run, compare_logs(robot, {"medium": (run.fine_log, pushes)}, horizon=0.3)
 
@@ -104,7 +103,7 @@ def test_model_difference_by_initial_tilt(medium_result, paper_mpcs, tmp_path):
         sc = load_scenario(SCENARIOS / f"{name}_push.yaml")
         if run is None:
             run = run_scenario(sc, backend="reduced", mpcs=paper_mpcs, fine_substeps=10)
-        pushes = [Push(tuple(p.force), p.height, p.start, p.duration, p.profile) for p in sc.spec.pushes]
+        pushes = list(sc.spec.pushes)
         runs[name] = (run.fine_log, pushes)
     result = compare_logs(robot, runs, horizon=0.3)
     bins = summarize_comparison(result)["by_psi0"]

@@ -72,7 +72,7 @@ def test_malformed_scenarios_are_rejected_in_one_line_by_validate_and_run(tmp_pa
 def test_push_profiles_have_the_closed_form_impulse():
     F, T = 50.0, 0.3
     for profile, impulse in (("constant", F * T), ("ramp", F * T / 2), ("half_sine", 2 * F * T / np.pi)):
-        p = Push((F, 0.0, 0.0), 0.9, 1.0, T, profile)
+        p = Push(force=(F, 0.0, 0.0), height=0.9, start=1.0, duration=T, profile=profile)
         ts = np.linspace(0.9, 1.5, 600001)
         fx = np.array([p.force_at(t)[0] for t in ts[::100]])
         assert np.trapezoid(fx, ts[::100]) == pytest.approx(impulse, rel=2e-3)

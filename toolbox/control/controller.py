@@ -1,7 +1,7 @@
 """The closed-loop controller: supervisor, the active MPC, and the commands of one control period.
 
 Each control period (``resolve_period``) :meth:`Controller.step` takes a measured state (a
-:class:`~toolbox.plants.base.PlantState`: "bar" CoM positions and velocities, tilt angle/rate/
+:class:`~toolbox.control.types.PlantState`: "bar" CoM positions and velocities, tilt angle/rate/
 acceleration about the tilt axis, yaw), runs the supervisor, solves the MPC of its state and returns
 a :class:`ControlOutput` with the commands:
 
@@ -31,12 +31,12 @@ import numpy as np
 
 from toolbox.control.impact import ImpactPrediction, make_impact_estimator
 from toolbox.control.supervisor import FALLEN, LANDING, NO_TILT, TILT, Supervisor
+from toolbox.control.types import Command, PlantState
 from toolbox.model.config import AXIS_NAMES, ControllerConfig
 from toolbox.model.robot import Robot
 from toolbox.mpc.plan import Plan
 from toolbox.mpc.solve_mpc import Mpc, build_mpc
 from toolbox.mpc.state import MpcState, References
-from toolbox.plants.base import Command, PlantState
 
 
 @dataclass

@@ -28,10 +28,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from toolbox.control.tilt_axis import tilt_axis_direction
+from toolbox.control.types import PlantState
 from toolbox.estimation.madgwick import DEFAULT_BETA, MadgwickFilter, up_from_quaternion
 from toolbox.exceptions import ConfigError
 from toolbox.model.robot import Robot
-from toolbox.plants.base import PlantState
 
 DEFAULT_PSI_DDOT_CUTOFF_HZ = 10.0
 """Cutoff of the first-order low-pass filter on the differentiated gyrometer rate, Hz.

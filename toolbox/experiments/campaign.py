@@ -29,81 +29,17 @@ import math
 import os
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
-from typing import Any, Literal
-
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from typing import Any
 
 from toolbox import atomic
 from toolbox.exceptions import ConfigError, ToolboxError
-
-CALIBRATION_QUANTITIES = ("psi_dot_d",)
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class CalibrateSpec(_Strict):
-    """Find the magnitude of one push's force that gives a target end-of-push tilt rate (bisection).
-
-    The direction of the force is kept; the magnitude is searched in [force_min, force_max] N.
-    """
-
-    quantity: Literal["psi_dot_d"] = Field(default="psi_dot_d", description="Quantity to match.")
-    target: float = Field(gt=0.0, le=10.0, description="Target value (rad/s for psi_dot_d).")
-    push: int = Field(default=0, ge=0, description="Index of the push whose force is searched.")
-    force_min: float = Field(default=1.0, gt=0.0, description="Lower end of the search, N.")
-    force_max: float = Field(default=600.0, gt=0.0, description="Upper end of the search, N.")
-    tolerance: float = Field(default=0.01, gt=0.0, description="Accepted |error| of the quantity.")
-    max_iterations: int = Field(default=30, ge=1, le=100, description="Bisection steps at most.")
-
-    @model_validator(mode="after")
-    def _range(self) -> CalibrateSpec:
-        if self.force_min >= self.force_max:
-            raise ValueError(f"force_min = {self.force_min} N must be < force_max = {self.force_max} N")
-        return self
-
-
-class RunSpec(_Strict):
-    """One run of a campaign."""
-
-    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", description="Run name (a folder name).")
-    overrides: dict[str, Any] = Field(default_factory=dict, description="Deep-merged into the scenario.")
-    calibrate: CalibrateSpec | None = Field(default=None, description="Force calibration before the run.")
-    paper: dict[str, float | None] = Field(default_factory=dict, description="Reference numbers for reports.")
-
-
-class CampaignSpec(_Strict):
-    """The ``campaign`` section of a scenario file."""
-
-    runs: list[RunSpec] = Field(default_factory=list)
-    grid: dict[str, list[Any]] = Field(default_factory=dict, description="Dotted path → values.")
-    workers: int | None = Field(default=None, ge=1, le=256, description="Processes (default: cores).")
-    dask: str | None = Field(
-        default=None,
-        description="Address of a Dask distributed scheduler (e.g. 'tcp://host:8786'): the runs go to that "
-        "cluster instead of the local process pool (needs the 'distributed' package: pip install "
-        "'toolbox[dask]'); the workers must see the scenario's config files and the output folder.",
-    )
-    variants: dict[str, dict[str, Any]] = Field(
-        default_factory=dict,
-        description="Controller (or any) variants: every run is made once per variant, its overrides "
-        "deep-merged last (e.g. {linear: {}, baseline: {controller_overrides: {supervisor: "
-        "{enabled: false}}}}).",
-    )
-    report: Literal["table", "fig8", "comparison"] = Field(default="table")
-
-    @model_validator(mode="after")
-    def _not_empty(self) -> CampaignSpec:
-        if not self.runs and not self.grid:
-            raise ValueError("campaign needs 'runs' or 'grid'")
-        for path, values in self.grid.items():
-            if not values:
-                raise ValueError(f"campaign.grid.{path} must list at least one value")
-        names = [r.name for r in self.runs]
-        if len(set(names)) != len(names):
-            raise ValueError("campaign.runs names must be unique")
-        return self
+from toolbox.experiments.campaign_spec import (
+    CALIBRATION_QUANTITIES,
+    CalibrateSpec,
+    CampaignSpec,
+    RunSpec,
+    load_campaign_spec,
+)
 
 
 def set_path(data: dict[str, Any], path: str, value: Any) -> None:
@@ -407,15 +343,13 @@ def write_campaign_report(
     atomic.write_text(out / "report.md", md)
 
 
-def load_campaign_spec(data: dict[str, Any], source: str) -> CampaignSpec:
-    from pydantic import ValidationError
-
-    from toolbox.model.config import _format_validation_error
-
-    try:
-        return CampaignSpec.model_validate(data)
-    except ValidationError as err:
-        raise ConfigError(_format_validation_error(f"{source}: campaign", err)) from None
-
-
-__all__ = ["CampaignSpec", "RunSpec", "CalibrateSpec", "run_campaign", "expand_runs", "ToolboxError"]
+__all__ = [
+    "CALIBRATION_QUANTITIES",
+    "CalibrateSpec",
+    "CampaignSpec",
+    "RunSpec",
+    "ToolboxError",
+    "expand_runs",
+    "load_campaign_spec",
+    "run_campaign",
+]

@@ -545,7 +545,6 @@ def run_comparison(
     from toolbox.experiments.campaign import expand_runs
     from toolbox.experiments.runner import run_scenario
     from toolbox.experiments.scenario import parse_scenario
-    from toolbox.plants.base import Push
 
     if scenario.spec.campaign is not None:
         items = [
@@ -565,7 +564,7 @@ def run_comparison(
     for name, sc in iterator:
         # MPCs condensed once per configuration (campaign variants have different controller configs)
         log = run_scenario(sc, backend=backend, mpcs=mpcs_for(sc), fine_substeps=fine_substeps).fine_log
-        pushes = [Push(tuple(p.force), p.height, p.start, p.duration, p.profile) for p in sc.spec.pushes]
+        pushes = list(sc.spec.pushes)
         runs[name] = (log, pushes)
     robot = Robot(scenario.robot_config)
     result = compare_logs(robot, runs, horizon)

@@ -46,7 +46,7 @@ from toolbox.model.config import AXIS_NAMES
 from toolbox.model.robot import Robot
 from toolbox.mpc.plan import FALLBACKS
 from toolbox.mpc.state import References
-from toolbox.plants.base import PlantBackend, Push
+from toolbox.plants.base import PlantBackend
 
 AXIS_CODE = {None: -1, **{a: i for i, a in enumerate(AXIS_NAMES)}}
 STATE_CODE = {s: i for i, s in enumerate(STATES)}
@@ -158,7 +158,7 @@ def run_scenario(
     ctrl_cfg = scenario.controller_config
     backend = backend or spec.backend
     plant = make_plant(backend, robot, **(plant_options or {}))
-    pushes = [Push(tuple(p.force), p.height, p.start, p.duration, p.profile) for p in spec.pushes]
+    pushes = list(spec.pushes)
     refs = References(base_velocity=np.array(spec.reference.base_velocity, float))
     controller = Controller(
         robot, ctrl_cfg, references=refs, yaw_rate_reference=spec.reference.yaw_rate, mpcs=mpcs

@@ -25,10 +25,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from toolbox.exceptions import ConfigError
-from toolbox.experiments.campaign import CampaignSpec
+from toolbox.experiments.campaign_spec import CampaignSpec
 from toolbox.model.config import (
     ControllerConfig,
     RobotConfig,
@@ -37,22 +37,10 @@ from toolbox.model.config import (
     parse_controller,
     read_yaml,
 )
+from toolbox.model.strict import Strict as _Strict
+from toolbox.plants.base import Push
 
 BACKEND_NAMES: tuple[str, ...] = ("reduced", "pybullet")
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class PushSpec(_Strict):
-    """One push on the upper body."""
-
-    force: tuple[float, float, float] = Field(description="Peak force (fx, fy, fz), world frame, N.")
-    height: float = Field(gt=0.0, le=3.0, description="Height of the application point above the ground, m.")
-    start: float = Field(ge=0.0, description="Start time, s.")
-    duration: float = Field(gt=0.0, le=60.0, description="Duration, s (> 0).")
-    profile: Literal["constant", "ramp", "half_sine"] = Field(default="constant", description="Time profile.")
 
 
 class InitialSpec(_Strict):
@@ -83,7 +71,7 @@ class ScenarioSpec(_Strict):
     duration: float = Field(gt=0.0, le=600.0, description="Simulated time, s.")
     initial: InitialSpec = Field(default_factory=InitialSpec)
     reference: ReferenceSpec = Field(default_factory=ReferenceSpec)
-    pushes: list[PushSpec] = Field(default_factory=list, description="External pushes.")
+    pushes: list[Push] = Field(default_factory=list, description="External pushes.")
     campaign: CampaignSpec | None = Field(
         default=None,
         description="Many runs of this scenario (see toolbox.experiments.campaign); null for one run.",

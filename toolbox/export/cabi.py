@@ -7,7 +7,7 @@ cannot drift apart.
 
 Units and frames (SI): positions m, velocities m/s, accelerations m/s², angles rad, rates rad/s, time s.
 "World" is the world frame (x, y horizontal, z up); "base frame" is x forward, y left, rotated by the
-yaw. ``b`` and ``c`` are the "bar" CoM motions of :mod:`toolbox.plants.base` (rows x, y; columns
+yaw. ``b`` and ``c`` are the "bar" CoM motions of :mod:`toolbox.control.types` (rows x, y; columns
 position, velocity, acceleration).
 """
 

@@ -35,6 +35,7 @@ import numpy as np
 
 from toolbox.control.controller import Controller, ControlOutput, MpcSet
 from toolbox.control.supervisor import NO_TILT, TILT
+from toolbox.control.types import PlantState
 from toolbox.exceptions import ToolboxError
 from toolbox.experiments.runner import run_scenario
 from toolbox.experiments.scenario import Scenario, ScenarioSpec, load_scenario
@@ -52,7 +53,6 @@ from toolbox.export.cabi import (
 from toolbox.model.config import AXIS_NAMES, ControllerConfig, RobotConfig
 from toolbox.model.robot import Robot
 from toolbox.mpc.state import References
-from toolbox.plants.base import PlantState
 
 DECISION_COLUMNS: tuple[str, ...] = OUTPUT_CSV_COLUMNS[:N_DECISION_COLUMNS]
 """Output columns compared exactly (the supervisor's and the MPC layer's decisions)."""

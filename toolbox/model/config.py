@@ -22,9 +22,10 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from toolbox.exceptions import ConfigError
+from toolbox.model.strict import Strict
 
 AXIS_NAMES: tuple[str, ...] = ("front", "left", "right")
 """Names of the three tilt axes (edges of the support triangle)."""
@@ -33,10 +34,8 @@ PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
 
-class _Strict(BaseModel):
-    """Base of every config section: unknown keys are errors, values are validated on assignment."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+_Strict = Strict
+"""Local name of :class:`toolbox.model.strict.Strict`, the one strict base model."""
 
 
 # --------------------------------------------------------------------------------------------------

@@ -11,32 +11,34 @@ motion of the base, and the upper body relative to it), as the MPCs use them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Literal, Protocol
 
 import numpy as np
+from pydantic import Field
+
+from toolbox.control.types import Command, PlantState
+from toolbox.model.strict import Strict
 
 PushProfile = Literal["constant", "ramp", "half_sine"]
 
 
-@dataclass(frozen=True)
-class Push:
-    """An external force on the upper body.
+class Push(Strict):
+    """An external force on the upper body (also the ``pushes`` entries of a scenario file).
 
     Attributes:
         force: peak force vector (fx, fy, fz) in the world frame, N.
         height: height of the application point above the ground (on the robot's vertical line
-            through the base CoM when not tilted), m.
-        start: start time, s.
-        duration: duration, s (> 0).
+            through the base CoM when not tilted), m, in (0, 3].
+        start: start time, s (>= 0).
+        duration: duration, s, in (0, 60].
         profile: 'constant' (a box), 'ramp' (linear from 0 to the peak at the end) or 'half_sine'.
     """
 
-    force: tuple[float, float, float]
-    height: float
-    start: float
-    duration: float
-    profile: PushProfile = "constant"
+    force: tuple[float, float, float] = Field(description="Peak force (fx, fy, fz), world frame, N.")
+    height: float = Field(gt=0.0, le=3.0, description="Height of the application point above the ground, m.")
+    start: float = Field(ge=0.0, description="Start time, s.")
+    duration: float = Field(gt=0.0, le=60.0, description="Duration, s (> 0).")
+    profile: PushProfile = Field(default="constant", description="Time profile.")
 
     def force_at(self, t: float) -> np.ndarray:
         """Force vector at time ``t``, N (zero outside [start, start + duration))."""
@@ -50,55 +52,6 @@ class Push:
         else:
             k = math.sin(math.pi * s)
         return k * np.asarray(self.force, float)
-
-
-@dataclass
-class Command:
-    """What the controller sends each control period.
-
-    Attributes:
-        base_velocity: (vx, vy) of the base, world frame, m/s (the wheels' velocity set-point).
-        yaw_rate: base yaw rate, rad/s.
-        upper_body_velocity: (vx, vy) of the upper-body CoM *relative to the base CoM*, world frame,
-            m/s (turned into joint positions by the plant's actuation).
-    """
-
-    base_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    yaw_rate: float = 0.0
-    upper_body_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
-
-
-@dataclass
-class PlantState:
-    """State of the robot as a backend reports it (true state, or an estimate from ``observe``).
-
-    Attributes:
-        t: time, s.
-        b, c: (2, 3) arrays, rows x, y; columns position, velocity, acceleration of the base and
-            upper-body CoMs ("bar" positions), world frame.
-        yaw, yaw_rate: base heading, rad and rad/s.
-        tilt_axis: 'front', 'left', 'right' while tilting about that edge, else None.
-        psi, psi_dot, psi_ddot: tilt angle about ``tilt_axis`` (≥ 0), rate and acceleration; zeros
-            when not tilting.
-        wheels_in_contact: names of the wheels on the ground.
-        cop: centre of pressure on the ground, world frame (x, y), m.
-        push_force: external force applied at this time, world frame, N.
-        fallen: True once the robot has fallen over (tilt beyond recovery, lying on the ground).
-    """
-
-    t: float
-    b: np.ndarray
-    c: np.ndarray
-    yaw: float = 0.0
-    yaw_rate: float = 0.0
-    tilt_axis: str | None = None
-    psi: float = 0.0
-    psi_dot: float = 0.0
-    psi_ddot: float = 0.0
-    wheels_in_contact: tuple[str, ...] = ()
-    cop: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    push_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    fallen: bool = False
 
 
 class PlantBackend(Protocol):

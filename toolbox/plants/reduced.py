@@ -32,7 +32,7 @@ inside the sub-step by cubic Hermite interpolation of ψ, which gives the impact
 
 Frames and units: world frame, z up, SI units (m, s, rad, N); the base frame has x forward, y left.
 The reported ``b`` and ``c`` are the "bar" positions (ground motion of the base and the upper body
-relative to it), as :mod:`toolbox.plants.base` specifies.
+relative to it), as :mod:`toolbox.control.types` specifies.
 """
 
 from __future__ import annotations

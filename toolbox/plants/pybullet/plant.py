@@ -54,7 +54,7 @@ kinematics (the IK's chain) for an estimator.
 a point fixed on the torso, the point that was at ``Push.height`` above the ground on the vertical
 through the base CoM in the standing posture at reset.
 
-**Truth** (:class:`~toolbox.plants.base.PlantState`): ``b``, ``c`` are the **bar positions**: the base
+**Truth** (:class:`~toolbox.control.types.PlantState`): ``b``, ``c`` are the **bar positions**: the base
 and upper-body CoMs rotated back by the base tilt (the rotation taking the base's z axis to the
 vertical) about the line through the centres of the tilt edge's two wheels (the pivot of sphere
 wheels), so that they are where the CoMs would be if the base were flat (equation (3) of the paper);
