@@ -129,6 +129,11 @@ class PaperImpactEstimator:
         )
 
     @property
+    def acceleration_function(self) -> ca.Function:
+        """The CasADi Function ``ψ (rad) → (28)`` (rad/s²) that :meth:`tilt_acceleration` evaluates."""
+        return self._acc
+
+    @property
     def tip_over_angle(self) -> float:
         """``π/2 − atan(l/d)``, rad: where the acceleration (28) changes sign."""
         return math.pi / 2 - math.atan2(self.l, self.d)
@@ -220,6 +225,21 @@ class ExactRotationImpactEstimator:
         self.top_angle = math.atan2(float(self._dV(0.0)), self._V0)
         """ψ*, rad: the maximum of the potential (whole-body CoM above the axis)."""
         self._V_top = float(self._V(self.top_angle))
+
+    @property
+    def potential_functions(self) -> tuple[ca.Function, ca.Function]:
+        """The CasADi Functions ``ψ (rad) → V(ψ)`` (J) and ``ψ → V'(ψ)`` (J/rad) the estimator evaluates."""
+        return self._V, self._dV
+
+    @property
+    def potential_at_rest(self) -> float:
+        """``V(0)``, J."""
+        return self._V0
+
+    @property
+    def potential_at_top(self) -> float:
+        """``V(ψ*)`` at :attr:`top_angle`, J: the energy barrier of a fall."""
+        return self._V_top
 
     def potential(self, psi: float) -> float:
         """Potential energy ``V(ψ) = Σ m_i g z_i(ψ)`` at the tilt angle ψ (rad), J."""

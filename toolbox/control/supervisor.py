@@ -60,6 +60,8 @@ STATES: tuple[str, ...] = (NO_TILT, TILT, LANDING, FALLEN)
 """The supervisor states of Fig. 4, plus 'fallen'."""
 
 _TIME_EPS = 1e-9  # s: tolerance of the settle-time comparison (sums of control periods)
+TIME_EPS: float = _TIME_EPS
+"""Tolerance of the settle-time comparison, s (public: the C export uses the same)."""
 
 
 @dataclass(frozen=True)

@@ -11,21 +11,22 @@ Functions the Python controller evaluates:
   zero-jerk fallbacks);
 * with ``tilt.model: nonlinear``, for each nonlinear tilt MPC
   (:class:`~toolbox.mpc.tilt_nonlinear.NonlinearTiltMpc`) and each of its NLPs (hard, soft): the SQP
-  iteration and KKT-check Functions of :func:`toolbox.mpc.tilt_nonlinear.sqp_functions` (the QP of
+  iteration and KKT-check Functions of :func:`toolbox.qp.sqp.sqp_functions` (the QP of
   the linearised NLP with DAQP, the full step), the very ones its Python SQP loop evaluates, and its
   output Function (the plan by forward simulation). CasADi's generated ``sqpmethod`` is not used: it
   ignores the QP's return flag and returns no status, so the MPC's acceptance could not be rebuilt;
 * the impact estimators' formulas: the potential ``V(ψ)`` and ``V'(ψ)`` of each axis'
-  :class:`~toolbox.control.impact.ExactRotationImpactEstimator` (its ``_V``, ``_dV``) and the acceleration
-  (28) of each :class:`~toolbox.control.impact.PaperImpactEstimator` (its ``_acc``).
+  :class:`~toolbox.control.impact.ExactRotationImpactEstimator` (its ``potential_functions``) and the
+  acceleration (28) of each :class:`~toolbox.control.impact.PaperImpactEstimator` (its
+  ``acceleration_function``).
 
 What is **templated** (``templates/*.in``, filled from the configs with :class:`string.Template`):
 the supervisor's decision logic (``supervisor.c.in`` ↔ :class:`toolbox.control.supervisor.Supervisor`), the
 estimators' case analysis (``impact.c.in`` ↔ ``predict``), the fallback chain and the plan shift
 (``mpc.c.in`` ↔ :meth:`toolbox.mpc.solve_mpc.Mpc.solve`), the nonlinear tilt MPC's attempts, warm
 start, SQP loop and acceptance (``nonlinear.c.in`` ↔ :meth:`NonlinearTiltMpc.solve`,
-``_Sqp.solve``), the controller step (``step.c.in`` ↔ :meth:`toolbox.control.controller.Controller.step`:
-jerk integration, hold along the axis, stop when fallen),
+``toolbox.qp.sqp.Sqp.solve``), the controller step (``step.c.in`` ↔
+:meth:`toolbox.control.controller.Controller.step`: jerk integration, hold along the axis, stop when fallen),
 the public header, the build files, an example and a benchmark program.
 
 Every check of a request happens in :func:`prepare_export`, before anything is written; then
@@ -54,18 +55,18 @@ from toolbox.control.impact import (
     PaperImpactEstimator,
     make_impact_estimator,
 )
-from toolbox.control.supervisor import _TIME_EPS, STATES, Supervisor
+from toolbox.control.supervisor import STATES, TIME_EPS, Supervisor
 from toolbox.exceptions import ToolboxError
 from toolbox.export import cabi
 from toolbox.model.config import AXIS_NAMES, ControllerConfig, RobotConfig, load_controller, load_robot
 from toolbox.model.robot import Robot
-from toolbox.mpc import tilt_nonlinear
 from toolbox.mpc.plan import FALLBACKS
 from toolbox.mpc.solve_mpc import Mpc
 from toolbox.mpc.state import N_PARAMETERS, PARAMETER_LAYOUT
 from toolbox.mpc.tilt_nonlinear import NonlinearTiltMpc
+from toolbox.qp import sqp
 from toolbox.qp.backend import STATUSES
-from toolbox.qp.casadi_conic import _DAQP_EXIT, CasadiConicBackend
+from toolbox.qp.casadi_conic import DAQP_EXIT, CasadiConicBackend
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 """The C, make and CMake templates, beside this module."""
@@ -99,8 +100,8 @@ _EXPECTED_LAYOUT = {
 
 def qp_functions(mpc: Mpc) -> tuple[ca.Function, ca.Function]:
     """The composed CasADi Functions ``p → (x, traj, violation)`` of ``mpc``'s hard and soft QPs: the
-    very objects its DAQP backends evaluate in Python (``Mpc._hard.function``, ``Mpc._soft.function``)."""
-    backends = (getattr(mpc, "_hard", None), getattr(mpc, "_soft", None))  # what Mpc.solve calls
+    very objects its DAQP backends evaluate in Python (``Mpc.backends``: hard, soft)."""
+    backends = mpc.backends  # what Mpc.solve calls
     for b in backends:
         if not isinstance(b, CasadiConicBackend) or b.name != "daqp":
             raise ToolboxError(
@@ -297,7 +298,7 @@ def prepare_export(
                     f"the C export supports the nonlinear tilt MPC on DAQP only, got {m.backend_name!r}"
                 )
             exports.append(
-                MpcExport(_mpc_slot(mode, axis), tag, m, None, None, m._outputs, dict(m.sqp_functions))
+                MpcExport(_mpc_slot(mode, axis), tag, m, None, None, m.output_function, dict(m.sqp_functions))
             )
             continue
         hard, soft = qp_functions(m)
@@ -469,13 +470,13 @@ def _nonlinear_fields(n_nl: int, max_nlx: int, max_nlg: int) -> str:
     double nl_x0[{max_nlx}], nl_lx0[{max_nlx}], nl_lg0[{max_nlg}];
     double nl_x1[{max_nlx}], nl_lx1[{max_nlx}], nl_lg1[{max_nlg}];
     double nl_g[{max_nlg}];
-    double nl_kkt[{len(tilt_nonlinear.KKT_OUTPUTS)}];
+    double nl_kkt[{len(sqp.KKT_OUTPUTS)}];
 """
 
 
 def _exitflag_cases(PU: str, failed_for_optimal: bool = False) -> str:
     lines = []
-    for flag, status in sorted(_DAQP_EXIT.items()):
+    for flag, status in sorted(DAQP_EXIT.items()):
         if failed_for_optimal and status == "optimal":
             status = "failed"
         lines.append(f"    case {flag}:\n        return {PU}_STATUS_{status.upper()};")
@@ -485,19 +486,19 @@ def _exitflag_cases(PU: str, failed_for_optimal: bool = False) -> str:
 def _render_nonlinear(prep: PreparedExport) -> str:
     ctrl = prep.controller_config
     nl = next(e.mpc for e in prep.exports if e.sqp is not None)
-    if tilt_nonlinear.KKT_OUTPUTS != ("primal", "dual", "linear", "continuity"):
-        raise RuntimeError("toolbox.mpc.tilt_nonlinear.KKT_OUTPUTS changed: update templates/nonlinear.c.in")
+    if sqp.KKT_OUTPUTS != ("primal", "dual", "linear", "continuity"):
+        raise RuntimeError("toolbox.qp.sqp.KKT_OUTPUTS changed: update templates/nonlinear.c.in")
     return render(
         "nonlinear.c.in",
         P=prep.prefix,
         PU=prep.prefix.upper(),
         sqp_iterations=nl.sqp_iterations,
         cold_start_iterations=nl.cold_start_iterations,
-        shift_fraction=c_double(nl._shift_fraction),
+        shift_fraction=c_double(nl.shift_fraction),
         tolerance=c_double(ctrl.tilt.nonlinear.tolerance),
-        min_step_size=c_double(tilt_nonlinear.MIN_STEP_SIZE),
-        small_step_infeasibility=c_double(tilt_nonlinear.SMALL_STEP_INFEASIBILITY),
-        continuity_acceptance=c_double(tilt_nonlinear.CONTINUITY_ACCEPTANCE),
+        min_step_size=c_double(sqp.MIN_STEP_SIZE),
+        small_step_infeasibility=c_double(sqp.SMALL_STEP_INFEASIBILITY),
+        continuity_acceptance=c_double(sqp.CONTINUITY_ACCEPTANCE),
         exitflag_cases=_exitflag_cases(prep.prefix.upper(), failed_for_optimal=True),
     )
 
@@ -536,7 +537,7 @@ def _generate_nonlinear(
             f"int {entry}_check(const double* x, const double* lam_x, const double* lam_g, const double* p, "
             f"double* g, double* kkt, {P}_workspace* ws);"
         )
-        if iteration.nnz_out(4) != len(tilt_nonlinear.KKT_OUTPUTS):
+        if iteration.nnz_out(4) != len(sqp.KKT_OUTPUTS):
             raise RuntimeError(f"{e.tag}: unexpected kkt size {iteration.nnz_out(4)}")
         nlps.append(f"{{{iteration.nnz_in(0)}, {iteration.nnz_in(2)}, {entry}_iteration, {entry}_check}}")
     out_entry = _outputs_wrapper(
@@ -553,7 +554,7 @@ def _generate_nonlinear(
         used_for="for every plan of the nonlinear tilt MPC",
         extra_res="    ws->res[1] = 0;   /* the violation: not needed */\n",
     )
-    sl = m._output_slices
+    sl = m.output_slices
     jb, jc = sl["jerk_b"].start, sl["jerk_c"].start
     table_rows.append(
         f'    {{"{e.name}", {e.n_decision}, {e.n_decision}, {e.n_traj}, {{{jb}, -1}}, {{{jc}, -1}}, 1, '
@@ -682,7 +683,7 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
             used_for="used by the previous-plan and zero-jerk fallbacks",
             extra_res="",
         )
-        soft_slices = m._soft.qp.output_slices  # the soft QP's outputs: the same named trajectories
+        soft_slices = m.soft_qp.output_slices  # the soft QP's outputs: the same named trajectories
         if e.soft.nnz_out(1) != e.hard.nnz_out(1) or soft_slices != m.hard.output_slices:
             raise RuntimeError(f"{e.tag}: hard and soft QPs have different output layouts")
         jb, jc = _jerk_offsets(m, "jerk_b"), _jerk_offsets(m, "jerk_c")
@@ -702,7 +703,8 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
     for axis in AXIS_NAMES:
         ex: ExactRotationImpactEstimator = prep.estimators["exact_rotation"][axis]
         pa: PaperImpactEstimator = prep.estimators["paper"][axis]
-        for key, f in (("V", ex._V), ("dV", ex._dV), ("acc28", pa._acc)):
+        V, dV = ex.potential_functions
+        for key, f in (("V", V), ("dV", dV), ("acc28", pa.acceleration_function)):
             fname = f"{P}_impact_{key}_{axis}"
             impact_functions.append(ca.Function(fname, [psi], [f(psi)], ["psi"], [key]))
             names[key].append(fname)
@@ -737,7 +739,7 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
             + n_nl * 2 * (2 * max_nlx + max_nlg)
             + 4 * max_nlx
             + 4 * max_nlg
-            + len(tilt_nonlinear.KKT_OUTPUTS)
+            + len(sqp.KKT_OUTPUTS)
         )
         + 256
     )
@@ -804,7 +806,7 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
         has_margin=int(margin is not None),
         external_force_margin=c_double(0.0 if margin is None else margin),
         retilt_rate_margin=c_double(prep.supervisor.retilt_rate_margin),
-        time_eps=c_double(_TIME_EPS),
+        time_eps=c_double(TIME_EPS),
         dt=c_double(ctrl.resolve_period),
         base_acceleration=c_double(robot.limits.base_acceleration),
         feasibility_check=c_double(ctrl.solver.feasibility_check),
@@ -826,8 +828,8 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
             **common,
             exact_inertia=", ".join(c_double(exact[a].inertia) for a in AXIS_NAMES),
             exact_top_angle=", ".join(c_double(exact[a].top_angle) for a in AXIS_NAMES),
-            exact_v0=", ".join(c_double(exact[a]._V0) for a in AXIS_NAMES),
-            exact_v_top=", ".join(c_double(exact[a]._V_top) for a in AXIS_NAMES),
+            exact_v0=", ".join(c_double(exact[a].potential_at_rest) for a in AXIS_NAMES),
+            exact_v_top=", ".join(c_double(exact[a].potential_at_top) for a in AXIS_NAMES),
             exact_v_functions=", ".join(names["V"]),
             exact_dv_functions=", ".join(names["dV"]),
             paper_tip_over_angle=", ".join(c_double(paper[a].tip_over_angle) for a in AXIS_NAMES),
@@ -842,7 +844,7 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
             **common,
             exitflag_cases="\n".join(
                 f"    case {flag}:\n        return {PU}_STATUS_{status.upper()};"
-                for flag, status in sorted(_DAQP_EXIT.items())
+                for flag, status in sorted(DAQP_EXIT.items())
             ),
         ),
         "step": render("step.c.in", **common),

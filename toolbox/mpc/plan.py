@@ -9,7 +9,8 @@ Fallbacks, in the order the solver layer tries them:
   jerk repeated as zero), re-predicted from the current state;
 * ``"zero_jerk"``: both failed and there was no previous plan: zero jerks from the current state.
 
-Whatever the fallback, every number in a plan is finite.
+Whatever the fallback, every number in a plan is finite. The chain is
+:class:`toolbox.qp.fallback.FallbackChain`.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-FALLBACKS = ("none", "soft", "previous_plan", "zero_jerk")
+from toolbox.qp.fallback import FALLBACKS  # noqa: F401  (the chain that decides them)
 
 
 @dataclass

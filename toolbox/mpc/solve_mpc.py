@@ -2,14 +2,15 @@
 
 :func:`build_mpc` condenses the chosen problem once. :meth:`Mpc.solve` then takes a measured state
 and references and returns a :class:`~toolbox.mpc.plan.Plan`, trying in turn the hard QP, its soft
-version, the previous plan shifted by one sample, and zero jerks. It never raises for a solver
+version, the previous plan shifted by one sample, and zero jerks (the chain of
+:class:`toolbox.qp.fallback.FallbackChain`). It never raises for a solver
 failure and never returns a non-finite number.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -24,6 +25,7 @@ from toolbox.qp.backend import QpBackend, checked, max_violation
 from toolbox.qp.casadi_conic import CasadiConicBackend
 from toolbox.qp.clarabel_backend import ClarabelBackend
 from toolbox.qp.definition import CondensedQp, QpDefinition, condense
+from toolbox.qp.fallback import FallbackChain
 
 Mode = Literal["no_tilt", "tilt", "landing"]
 MODES: tuple[str, ...] = ("no_tilt", "tilt", "landing")
@@ -67,34 +69,51 @@ class Mpc:
         self.frame_angle_offset = robot.axis(axis).normal_angle if mode == "tilt" else None
         self.N, self.T = ctrl.horizon, ctrl.sampling_period
         self._tol = ctrl.solver.feasibility_check
-        self._previous: np.ndarray | None = None
+        self._fallback = FallbackChain(self.hard.n_decision, self.N)
         self._p = np.empty(self.hard.n_p)
+
+    @property
+    def backends(self) -> tuple[QpBackend, QpBackend]:
+        """The backends of the hard and the soft QP (what :meth:`solve` calls; the C export generates
+        their composed Functions)."""
+        return self._hard, self._soft
+
+    @property
+    def soft_qp(self) -> CondensedQp:
+        """The condensed soft QP (slacks on the constraints that may be softened)."""
+        return self._soft.qp
 
     def reset(self) -> None:
         """Forget the previous plan (used by the ``previous_plan`` fallback)."""
-        self._previous = None
+        self._fallback.reset()
 
     def solve(self, state: MpcState, refs: References | None = None) -> Plan:
         """Solve for ``state`` and ``refs``; see the module docstring for the fallbacks."""
         t0 = time.perf_counter()
         p = pack_parameters(state, refs, self._p)
-        hard = checked(self._hard.solve(p), self._tol)
-        status = hard.status
-        if hard.success:
-            x, traj, fallback, viol = hard.x, hard.traj, "none", hard.violation
-        else:
+        found: dict[str, Any] = {}  # the accepted attempt's trajectories and violation, the hard status
+
+        def hard_attempt() -> np.ndarray | None:
+            hard = checked(self._hard.solve(p), self._tol)
+            found["status"] = hard.status
+            if not hard.success:
+                return None
+            found["traj"], found["violation"] = hard.traj, hard.violation
+            return hard.x
+
+        def soft_attempt() -> np.ndarray | None:
             soft = checked(self._soft.solve(p), self._tol)
-            if soft.success:
-                x = soft.x[: self.hard.n_decision]
-                traj, fallback = soft.traj, "soft"
-            else:
-                if self._previous is not None:
-                    x, fallback = self._shift(self._previous), "previous_plan"
-                else:
-                    x, fallback = np.zeros(self.hard.n_decision), "zero_jerk"
-                traj = self.hard.outputs(x, p).full().ravel()
-            viol = self._hard_violation(x, p)
-        self._previous = x.copy()
+            if not soft.success:
+                return None
+            found["traj"] = soft.traj
+            return soft.x[: self.hard.n_decision]
+
+        x, fallback = self._fallback.decide(hard_attempt, soft_attempt)
+        status = found["status"]
+        if fallback in ("previous_plan", "zero_jerk"):
+            found["traj"] = self.hard.outputs(x, p).full().ravel()
+        traj = found["traj"]
+        viol = found["violation"] if fallback == "none" else self._hard_violation(x, p)
         yaw = state.yaw
         frame_angle = 0.0 if self.frame_angle_offset is None else yaw + self.frame_angle_offset
         return Plan(
@@ -110,11 +129,6 @@ class Mpc:
             violation=float(viol),
             sampling_period=self.T,
         )
-
-    def _shift(self, x: np.ndarray) -> np.ndarray:
-        """Shift each jerk sequence of the decision vector by one sample, appending a zero jerk."""
-        seqs = x.reshape(-1, self.N)
-        return np.hstack([seqs[:, 1:], np.zeros((seqs.shape[0], 1))]).ravel()
 
     def _hard_violation(self, x: np.ndarray, p: np.ndarray) -> float:
         q, A, lba, uba, lbx, ubx = self.hard.qp_data(p)

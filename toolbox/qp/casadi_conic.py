@@ -29,6 +29,8 @@ _DAQP_EXIT = {  # DAQP's own exit flags (CasADi reports most of them as SOLVER_R
     -5: "numerical_error",  # non-convex
     -6: "numerical_error",  # overdetermined initial active set
 }
+DAQP_EXIT: dict[int, str] = _DAQP_EXIT
+"""DAQP's exit flags → :data:`~toolbox.qp.backend.STATUSES` (public: the C export writes the same table)."""
 
 _UNIFIED = {
     "SOLVER_RET_SUCCESS": "optimal",
@@ -83,7 +85,7 @@ def composed_solve_function(qp: CondensedQp, plugin: str, cfg: SolverConfig) -> 
 
 
 @contextlib.contextmanager
-def _silenced_c_output():
+def silenced_c_output():
     """Silence what C code prints on stdout/stderr (qpOASES prints a banner and its errors whatever its
     print level); Python's own streams are left as they are."""
     for stream in (sys.stdout, sys.stderr):
@@ -108,7 +110,7 @@ class CasadiConicBackend:
     def __init__(self, qp: CondensedQp, plugin: str, cfg: SolverConfig):
         self.name = plugin
         self.qp = qp
-        self._quiet = _silenced_c_output if plugin == "qpoases" else contextlib.nullcontext
+        self._quiet = silenced_c_output if plugin == "qpoases" else contextlib.nullcontext
         with self._quiet():
             self.function = composed_solve_function(qp, plugin, cfg)
         # evaluate through CasADi's buffer interface: numpy arrays in and out, no DM conversion
