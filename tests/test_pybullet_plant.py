@@ -13,10 +13,11 @@ import pytest
 
 pytest.importorskip("pybullet")
 
+from toolbox.estimation.imu import ImuSample  # noqa: E402
 from toolbox.exceptions import ConfigError  # noqa: E402
 from toolbox.model.kinematics import base_geometry, load_link_table  # noqa: E402
 from toolbox.plants.base import Command, PlantState, Push  # noqa: E402
-from toolbox.plants.pybullet.plant import ImuSample, PybulletPlant, PybulletPlantConfig  # noqa: E402
+from toolbox.plants.pybullet.plant import PybulletPlant, PybulletPlantConfig  # noqa: E402
 
 G = 9.81
 PUSH_HEIGHT = 0.9  # m, on the torso
@@ -86,8 +87,8 @@ def test_imu_standing_measures_gravity_in_the_base_frame(plant):
     plant.step(Command(), 0.2, [])
     imu = plant.imu_sample()
     assert isinstance(imu, ImuSample)
-    assert np.allclose(imu.specific_force, [0.0, 0.0, G], atol=0.02)
-    assert np.abs(imu.angular_velocity).max() < 1e-3
+    assert np.allclose(imu.accel, [0.0, 0.0, G], atol=0.02)
+    assert np.abs(imu.gyro).max() < 1e-3
 
 
 def test_imu_measures_the_base_acceleration_in_its_frame(plant):
@@ -99,7 +100,7 @@ def test_imu_measures_the_base_acceleration_in_its_frame(plant):
         s = plant.step(Command(base_velocity=np.array([a * (k + 1) * 1e-3, 0.0])), 1e-3, [])
     imu = plant.imu_sample()
     expected = [math.cos(yaw) * a, -math.sin(yaw) * a, G]
-    assert np.allclose(imu.specific_force, expected, atol=0.03), imu.specific_force
+    assert np.allclose(imu.accel, expected, atol=0.03), imu.accel
     assert np.allclose(s.b[:, 2], [a, 0.0], atol=0.03) and s.b[0, 1] == pytest.approx(0.6, abs=0.01)
 
 
@@ -122,7 +123,7 @@ def test_driving_tracks_the_command_without_heading_drift(plant, heading, yaw):
     assert np.linalg.norm(s.b[:, 0] - 2.0 * v) < 0.02 * 1.0
     assert abs(s.yaw - yaw) < 0.01
     assert s.tilt_axis is None and len(s.wheels_in_contact) == 3 and not s.fallen
-    assert np.allclose(plant.imu_sample().specific_force, [0.0, 0.0, G], atol=0.05)
+    assert np.allclose(plant.imu_sample().accel, [0.0, 0.0, G], atol=0.05)
 
 
 def test_yaw_rate_command_turns_the_base(plant):

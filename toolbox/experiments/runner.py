@@ -46,84 +46,11 @@ from toolbox.model.config import AXIS_NAMES
 from toolbox.model.robot import Robot
 from toolbox.mpc.plan import FALLBACKS
 from toolbox.mpc.state import References
-from toolbox.plants.base import PlantBackend
+from toolbox.plants.registry import make_plant  # noqa: F401  (the backends by name)
 
 AXIS_CODE = {None: -1, **{a: i for i, a in enumerate(AXIS_NAMES)}}
 STATE_CODE = {s: i for i, s in enumerate(STATES)}
 FALLBACK_CODE = {f: i for i, f in enumerate(FALLBACKS)}
-
-
-def make_plant(name: str, robot: Robot, **options: Any) -> PlantBackend:
-    """The simulation backend ``name`` ('reduced' or 'pybullet') for ``robot``.
-
-    'reduced': ``options`` are :class:`~toolbox.plants.reduced.ReducedPlant`'s arguments.
-
-    'pybullet': the controller sees the state estimated from the robot's sensors by default
-    (:class:`~toolbox.estimation.estimator.PepperStateEstimator`: IMU with noise → Madgwick tilt, wheel
-    odometry,
-    direct kinematics; the truth is still logged beside it). Options:
-
-    * ``estimator``: True (default) for that estimator with its default options, a
-      :class:`~toolbox.estimation.estimator.PepperEstimatorConfig` or a mapping of its fields
-      (``imu_noise`` may
-      be a mapping of :class:`~toolbox.estimation.estimator.ImuNoise` fields) for other options, False or None
-      for the truth (no estimator), or any object with the plant's ``StateEstimator`` interface;
-    * ``config``: a :class:`~toolbox.plants.pybullet.plant.PybulletPlantConfig`;
-    * any field of ``PybulletPlantConfig`` (e.g. ``gui=True``), applied on top of ``config``.
-    """
-    if name == "reduced":
-        from toolbox.plants.reduced import ReducedPlant
-
-        return ReducedPlant(robot, **options)
-    if name == "pybullet":
-        try:
-            from toolbox.plants.pybullet.plant import PybulletPlant, PybulletPlantConfig
-        except ImportError as exc:
-            raise ToolboxError(f"backend 'pybullet' is not available: {exc}") from None
-        import dataclasses
-
-        from toolbox.estimation.estimator import ImuNoise, PepperEstimatorConfig, PepperStateEstimator
-
-        options = dict(options)
-        estimator = options.pop("estimator", True)
-        config = options.pop("config", None)
-        if config is not None and not isinstance(config, PybulletPlantConfig):
-            raise ToolboxError(f"plant option 'config' must be a PybulletPlantConfig, got {config!r}")
-        known = {f.name for f in dataclasses.fields(PybulletPlantConfig)}
-        unknown = sorted(set(options) - known)
-        if unknown:
-            raise ToolboxError(
-                f"unknown pybullet plant option(s) {unknown}: expected 'estimator', 'config' or fields of "
-                "PybulletPlantConfig"
-            )
-        config = dataclasses.replace(config or PybulletPlantConfig(), **options)
-        if estimator is True:
-            estimator = PepperStateEstimator(robot)
-        elif estimator is False or estimator is None:
-            estimator = None
-        elif isinstance(estimator, PepperEstimatorConfig):
-            estimator = PepperStateEstimator(robot, estimator)
-        elif isinstance(estimator, dict):
-            fields = dict(estimator)
-            names = {f.name for f in dataclasses.fields(PepperEstimatorConfig)}
-            if set(fields) - names:
-                raise ToolboxError(
-                    f"unknown estimator option(s) {sorted(set(fields) - names)}: expected fields of "
-                    "PepperEstimatorConfig"
-                )
-            if isinstance(fields.get("imu_noise"), dict):
-                try:
-                    fields["imu_noise"] = ImuNoise(**fields["imu_noise"])
-                except TypeError as exc:  # an unknown field
-                    raise ToolboxError(f"estimator option 'imu_noise': {exc}") from None
-            estimator = PepperStateEstimator(robot, PepperEstimatorConfig(**fields))
-        elif not callable(getattr(estimator, "update", None)):
-            raise ToolboxError(
-                "plant option 'estimator' must be True, False, a PepperEstimatorConfig, a mapping of its "
-                f"fields or an estimator with an update() method, got {estimator!r}"
-            )
-        return PybulletPlant(robot, config, estimator=estimator)
-    raise ToolboxError(f"backend must be one of ['reduced', 'pybullet'], got {name!r}")
 
 
 @dataclass
@@ -157,7 +84,6 @@ def run_scenario(
     robot = Robot(scenario.robot_config)
     ctrl_cfg = scenario.controller_config
     backend = backend or spec.backend
-    plant = make_plant(backend, robot, **(plant_options or {}))
     pushes = list(spec.pushes)
     refs = References(base_velocity=np.array(spec.reference.base_velocity, float))
     controller = Controller(
@@ -165,47 +91,51 @@ def run_scenario(
     )
     dt = ctrl_cfg.resolve_period
     n = int(round(spec.duration / dt))
-    plant.reset(base_velocity=np.array(spec.initial.base_velocity, float), yaw=spec.initial.yaw)
-    log = _Log(n + 1)
-    fine = _FineLog(n * fine_substeps + 1) if fine_substeps > 1 else None
-    if fine is not None:
-        fine.record(0, plant.truth())
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    plant = make_plant(backend, robot, **(plant_options or {}))
+    try:  # the plant is closed (its simulator released) whatever happens in the loop
+        plant.reset(base_velocity=np.array(spec.initial.base_velocity, float), yaw=spec.initial.yaw)
+        log = _Log(n + 1)
+        fine = _FineLog(n * fine_substeps + 1) if fine_substeps > 1 else None
+        if fine is not None:
+            fine.record(0, plant.truth())
+        bar = None
+        if progress:
+            from tqdm import tqdm
 
-        bar = tqdm(total=n, desc=spec.name, unit="step", leave=False)
-    clock = time.perf_counter
-    split = {"physics": 0.0, "estimation": 0.0, "controller": 0.0, "logging": 0.0}
-    wall0 = clock()
-    out = None
-    for k in range(n):
-        t = k * dt
-        t0 = clock()
-        seen = plant.observe()
-        t1 = clock()
-        out = controller.step(t, seen)
-        t2 = clock()
-        log.record(k, t, plant.truth(), seen, out)
-        t3 = clock()
-        if fine is None:
-            plant.step(out.command, dt, pushes)
-        else:
-            for s in range(fine_substeps):
-                plant.step(out.command, dt / fine_substeps, pushes)
-                fine.record(k * fine_substeps + s + 1, plant.truth())
-        t4 = clock()
-        split["estimation"] += t1 - t0
-        split["controller"] += t2 - t1
-        split["logging"] += t3 - t2
-        split["physics"] += t4 - t3
+            bar = tqdm(total=n, desc=spec.name, unit="step", leave=False)
+        clock = time.perf_counter
+        split = {"physics": 0.0, "estimation": 0.0, "controller": 0.0, "logging": 0.0}
+        wall0 = clock()
+        out = None
+        for k in range(n):
+            t = k * dt
+            t0 = clock()
+            seen = plant.observe()
+            t1 = clock()
+            out = controller.step(t, seen)
+            t2 = clock()
+            log.record(k, t, plant.truth(), seen, out)
+            t3 = clock()
+            if fine is None:
+                plant.step(out.command, dt, pushes)
+            else:
+                for s in range(fine_substeps):
+                    plant.step(out.command, dt / fine_substeps, pushes)
+                    fine.record(k * fine_substeps + s + 1, plant.truth())
+            t4 = clock()
+            split["estimation"] += t1 - t0
+            split["controller"] += t2 - t1
+            split["logging"] += t3 - t2
+            split["physics"] += t4 - t3
+            if bar is not None:
+                bar.update(1)
+        wall = clock() - wall0
+        final = plant.truth()
+        log.record(n, n * dt, final, plant.observe(), out)
         if bar is not None:
-            bar.update(1)
-    wall = clock() - wall0
-    final = plant.truth()
-    log.record(n, n * dt, final, plant.observe(), out)
-    if bar is not None:
-        bar.close()
+            bar.close()
+    finally:
+        plant.close()
     arrays = log.arrays()
     impacts = [e for e in getattr(plant, "events", []) if getattr(e, "kind", "") == "touchdown"]
     summary = summarize(scenario, backend, arrays, controller, impacts, wall)

@@ -39,8 +39,10 @@ from toolbox.model.config import (
 )
 from toolbox.model.strict import Strict as _Strict
 from toolbox.plants.base import Push
+from toolbox.plants.registry import plant_names
 
-BACKEND_NAMES: tuple[str, ...] = ("reduced", "pybullet")
+BACKEND_NAMES: tuple[str, ...] = plant_names()
+"""The backends a scenario may name (the registered plants, :mod:`toolbox.plants.registry`)."""
 
 
 class InitialSpec(_Strict):

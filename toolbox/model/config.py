@@ -25,7 +25,7 @@ import yaml
 from pydantic import Field, ValidationError, model_validator
 
 from toolbox.exceptions import ConfigError
-from toolbox.model.strict import Strict
+from toolbox.model.strict import Strict, format_validation_error
 
 AXIS_NAMES: tuple[str, ...] = ("front", "left", "right")
 """Names of the three tilt axes (edges of the support triangle)."""
@@ -36,6 +36,7 @@ NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
 _Strict = Strict
 """Local name of :class:`toolbox.model.strict.Strict`, the one strict base model."""
+_format_validation_error = format_validation_error
 
 
 # --------------------------------------------------------------------------------------------------
@@ -347,24 +348,6 @@ class ControllerConfig(_Strict):
 # --------------------------------------------------------------------------------------------------
 # Loading
 # --------------------------------------------------------------------------------------------------
-
-
-def _format_validation_error(source: str, err: ValidationError) -> str:
-    """One line: the file, the first offending field path, the message (which states the range)."""
-    errors = err.errors(include_url=False)
-    first = errors[0]
-    loc = ".".join(str(p) for p in first["loc"])
-    msg = first["msg"].removeprefix("Value error, ")
-    got = ""
-    if first["type"] not in ("missing", "value_error") and "input" in first:
-        value = first["input"]
-        if not isinstance(value, dict | list):
-            got = f" (got {value!r})"
-    if first["type"] == "extra_forbidden":
-        msg = "unknown key"
-    field = f"field '{loc}': " if loc else ""
-    more = f" [and {len(errors) - 1} more error(s)]" if len(errors) > 1 else ""
-    return f"{source}: {field}{msg}{got}{more}"
 
 
 def read_yaml(path: str | Path, what: str = "config file") -> dict[str, Any]:

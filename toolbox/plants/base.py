@@ -1,7 +1,8 @@
 """The interface every simulation backend answers (the reduced-model plant, later PyBullet).
 
 A scenario runs on any backend by changing one word: the runner only calls :meth:`PlantBackend.reset`,
-:meth:`PlantBackend.step`, :meth:`PlantBackend.observe` and :meth:`PlantBackend.truth`.
+:meth:`PlantBackend.step`, :meth:`PlantBackend.observe` and :meth:`PlantBackend.truth`, then
+:meth:`PlantBackend.close`. The backends are made by name by :mod:`toolbox.plants.registry`.
 
 Frames and units: world frame, x/y horizontal, z up, SI units. ``b`` and ``c`` are the base and
 upper-body CoMs as **"bar" positions** (where they would be if the base were not tilted: the ground
@@ -75,4 +76,9 @@ class PlantBackend(Protocol):
 
     def truth(self) -> PlantState:
         """The true state."""
+        ...
+
+    def close(self) -> None:
+        """Release what the backend holds (a simulator connection); the plant is unusable afterwards.
+        Idempotent; the runner calls it when a run ends, however it ends."""
         ...

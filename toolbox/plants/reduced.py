@@ -38,16 +38,17 @@ relative to it), as :mod:`toolbox.control.types` specifies.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Literal
 
 import casadi as ca
 import numpy as np
+from pydantic import Field, StrictBool, model_validator
 
-from toolbox.exceptions import ConfigError
 from toolbox.model.config import AXIS_NAMES
 from toolbox.model.equations import cop_general_with_push, tilt_dynamics_exact
 from toolbox.model.robot import Robot
+from toolbox.model.strict import FiniteFloat, StrictOptions
 from toolbox.plants.base import Command, PlantState, Push
 
 # Layout of the integrator state x (world frame, SI).
@@ -64,8 +65,7 @@ _NDIAG = 11
 _NPRM = _NCMD + 18 + 1
 
 
-@dataclass(frozen=True)
-class ReducedPlantConfig:
+class ReducedPlantConfig(StrictOptions):
     """Options of the reduced-model plant (SI units).
 
     Attributes:
@@ -80,35 +80,22 @@ class ReducedPlantConfig:
             per world axis (the wheel motors' speed).
     """
 
-    base_velocity_time_constant: float = 0.02
-    upper_body_time_constant: float = 0.01
-    internal_step: float = 0.001
-    fallen_angle: float = math.pi / 2 - 0.05
-    clamp_upper_body_to_reach: bool = True
-    clamp_base_velocity: bool = True
+    base_velocity_time_constant: FiniteFloat = Field(default=0.02, gt=0.0, le=1.0)
+    upper_body_time_constant: FiniteFloat = Field(default=0.01, gt=0.0, le=1.0)
+    internal_step: FiniteFloat = Field(default=0.001, gt=0.0)
+    fallen_angle: FiniteFloat = Field(default=math.pi / 2 - 0.05, gt=0.0, le=math.pi / 2)
+    clamp_upper_body_to_reach: StrictBool = True
+    clamp_base_velocity: StrictBool = True
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.type in ("bool", bool):
-                if not isinstance(value, bool):
-                    raise ConfigError(f"ReducedPlantConfig.{f.name} must be a bool, got {value!r}")
-            elif isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise ConfigError(f"ReducedPlantConfig.{f.name} must be a finite number, got {value!r}")
-        for name in ("base_velocity_time_constant", "upper_body_time_constant"):
-            value = getattr(self, name)
-            if not 0.0 < value <= 1.0:
-                raise ConfigError(f"ReducedPlantConfig.{name} must be in (0, 1] s, got {value!r}")
+    @model_validator(mode="after")
+    def _internal_step_resolves_the_loops(self) -> ReducedPlantConfig:
         step_max = min(0.01, 0.5 * min(self.base_velocity_time_constant, self.upper_body_time_constant))
-        if not 0.0 < self.internal_step <= step_max:
-            raise ConfigError(
-                f"ReducedPlantConfig.internal_step must be in (0, {step_max:g}] s (at most 0.01 s and half "
-                f"the smaller time constant), got {self.internal_step!r}"
+        if not self.internal_step <= step_max:
+            raise ValueError(
+                f"internal_step must be in (0, {step_max:g}] s (at most 0.01 s and half the smaller time "
+                f"constant), got {self.internal_step!r}"
             )
-        if not 0.0 < self.fallen_angle <= math.pi / 2:
-            raise ConfigError(
-                f"ReducedPlantConfig.fallen_angle must be in (0, pi/2] rad, got {self.fallen_angle!r}"
-            )
+        return self
 
 
 @dataclass(frozen=True)
@@ -446,6 +433,9 @@ class ReducedPlant:
     def observe(self) -> PlantState:
         """Perfect sensing: a copy of the true state."""
         return self.truth()
+
+    def close(self) -> None:
+        """Nothing to release (pure Python and CasADi): the plant stays usable."""
 
     def truth(self) -> PlantState:
         """The true state at the current time (a fresh object: changing it does not affect the plant)."""
