@@ -1,0 +1,285 @@
+"""The CasADi-generated part of the export (``casadi.CodeGenerator`` into ``gen/``) and its C wrappers.
+
+:func:`generate_mpcs` generates, for every MPC of the export, its composed QP Functions (or a nonlinear
+tilt MPC's SQP iteration and check Functions) and output Function, each with a wrapper into the
+library's workspace, and the rows of the MPC tables; :func:`generate_impact` the impact estimators'
+formulas (see :mod:`toolbox.export.codegen`).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+
+from toolbox.control.impact import (
+    ExactRotationImpactEstimator,
+    PaperImpactEstimator,
+)
+from toolbox.export.prepare import NL_KINDS as _NL_KINDS
+from toolbox.export.prepare import MpcExport, PreparedExport
+from toolbox.export.templating import c_double, render
+from toolbox.model.config import AXIS_NAMES
+from toolbox.mpc.solve_mpc import Mpc
+from toolbox.qp import sqp
+
+_SZ_RE = re.compile(r"#define (\w+)_SZ_(ARG|RES|IW|W) (\d+)")
+_DAQP_MEM_RE = re.compile(r"static struct casadi_daqp_data (casadi_f\d+_mem)\[")
+
+
+def _generate(functions: list[ca.Function], name: str, folder: Path) -> tuple[Path, Path]:
+    """One CasADi CodeGenerator for ``functions`` into ``folder/name.c`` and ``name.h``."""
+    cg = ca.CodeGenerator(name, {"with_header": True})
+    for f in functions:
+        cg.add(f)
+    cg.generate(str(folder) + os.sep)
+    return folder / f"{name}.c", folder / f"{name}.h"
+
+
+def _generate_wrapped(
+    root: Path,
+    gen: Path,
+    name: str,
+    functions: list[ca.Function],
+    template: str,
+    prototype: str,
+    sizes: dict,
+    wrappers: list,
+    prototypes: list,
+    daqp: bool,
+    **values: Any,
+) -> None:
+    """Generate ``functions`` into ``gen/name.c`` and write their C wrapper ``src/casadi/name_wrap.c``
+    from ``template`` (``gen=name`` and, with ``daqp``, ``daqp_mem``: the one DAQP memory of the
+    generated file, are added to ``values``); the generated sizes, the wrapper file and ``prototype``
+    are added to the lists."""
+    c_file, h_file = _generate(functions, name, gen)
+    sizes.update(_sizes(h_file))
+    if daqp:
+        mems = _DAQP_MEM_RE.findall(c_file.read_text())
+        if len(mems) != 1:
+            raise RuntimeError(f"{c_file.name}: expected one DAQP memory, found {mems}")
+        values["daqp_mem"] = mems[0]
+    wrappers.append({"file": f"src/casadi/{name}_wrap.c", "gen": name})
+    (root / wrappers[-1]["file"]).write_text(render(template, gen=name, **values))
+    prototypes.append(prototype)
+
+
+def _outputs_wrapper(
+    root: Path,
+    gen: Path,
+    P: str,
+    tag: str,
+    outputs: ca.Function,
+    mpc_name: str,
+    sizes: dict,
+    wrappers: list,
+    prototypes: list,
+    what: str,
+    used_for: str,
+    extra_res: str,
+) -> str:
+    """Generate an MPC's outputs Function (x, p) → trajectories and its C wrapper; returns the entry
+    point's name (its prototype, the wrapper file and the generated sizes are added to the lists)."""
+    entry = f"{P}_casadi_{tag}_outputs"
+    _generate_wrapped(
+        root,
+        gen,
+        f"{P}_out_{tag}",
+        [outputs],
+        "out_wrap.c.in",
+        f"int {entry}(const double* x, const double* p, double* traj, {P}_workspace* ws);",
+        sizes,
+        wrappers,
+        prototypes,
+        daqp=False,
+        P=P,
+        entry=entry,
+        function_name=outputs.name(),
+        mpc_name=mpc_name,
+        what=what,
+        used_for=used_for,
+        extra_res=extra_res,
+    )
+    return entry
+
+
+def _sizes(header: Path) -> dict[str, dict[str, int]]:
+    """``{function: {ARG, RES, IW, W}}`` from a generated header's ``*_SZ_*`` macros."""
+    out: dict[str, dict[str, int]] = {}
+    for fn, kind, n in _SZ_RE.findall(header.read_text()):
+        out.setdefault(fn, {})[kind] = int(n)
+    return out
+
+
+def _jerk_offsets(mpc: Mpc, name: str) -> tuple[int, int]:
+    """Offsets in ``traj`` of ``trajectories[name][0]`` (x, y; y = -1 for a 1-D output)."""
+    sl, shape = mpc.hard.output_slices[name]
+    if len(shape) == 2:  # CasADi stacks column-major: [x column; y column]
+        return sl.start, sl.start + shape[0]
+    return sl.start, -1
+
+
+def _generate_nonlinear(
+    prep, e: MpcExport, index, gen, root, sizes, wrappers, table_rows, nl_rows, prototypes
+):
+    """Generate a nonlinear tilt MPC: per NLP its SQP iteration and check Functions (one file, one
+    DAQP memory), its output Function; its rows of the MPC and NL tables."""
+    P, m = prep.prefix, e.mpc
+    nlps = []
+    for kind in _NL_KINDS:
+        iteration, check = e.sqp[kind]
+        entry = f"{P}_casadi_{e.tag}_{kind}"
+        _generate_wrapped(
+            root,
+            gen,
+            f"{P}_nl_{e.tag}_{kind}",
+            [iteration, check],
+            "nl_wrap.c.in",
+            f"int {entry}_iteration(const double* x, const double* lam_x, const double* lam_g, "
+            f"const double* p, double* x_next, double* lam_x_next, double* lam_g_next, double* g, "
+            f"double* kkt, {P}_workspace* ws, int* exitflag);",
+            sizes,
+            wrappers,
+            prototypes,
+            daqp=True,
+            P=P,
+            entry=entry,
+            iteration_name=iteration.name(),
+            check_name=check.name(),
+            mpc_name=e.name,
+            kind=kind,
+        )
+        prototypes.append(
+            f"int {entry}_check(const double* x, const double* lam_x, const double* lam_g, const double* p, "
+            f"double* g, double* kkt, {P}_workspace* ws);"
+        )
+        if iteration.nnz_out(4) != len(sqp.KKT_OUTPUTS):
+            raise RuntimeError(f"{e.tag}: unexpected kkt size {iteration.nnz_out(4)}")
+        nlps.append(f"{{{iteration.nnz_in(0)}, {iteration.nnz_in(2)}, {entry}_iteration, {entry}_check}}")
+    out_entry = _outputs_wrapper(
+        root,
+        gen,
+        P,
+        e.tag,
+        e.outputs,
+        e.name,
+        sizes,
+        wrappers,
+        prototypes,
+        what="NonlinearTiltMpc._outputs, the plan by forward simulation",
+        used_for="for every plan of the nonlinear tilt MPC",
+        extra_res="    ws->res[1] = 0;   /* the violation: not needed */\n",
+    )
+    sl = m.output_slices
+    jb, jc = sl["jerk_b"].start, sl["jerk_c"].start
+    table_rows.append(
+        f'    {{"{e.name}", {e.n_decision}, {e.n_decision}, {e.n_traj}, {{{jb}, -1}}, {{{jc}, -1}}, 1, '
+        f"{c_double(m.frame_angle_offset)}, NULL, NULL, {out_entry}, {index}}},  /* slot {e.slot}: {e.tag} */"
+    )
+    nl_rows.append(f"    {{{e.slot}, {{{', '.join(nlps)}}}}},  /* {e.tag} */")
+    if e.n_decision != 2 * m.N or e.outputs.nnz_in(0) != e.n_decision:
+        raise RuntimeError(f"{e.tag}: unexpected decision vector size")
+
+
+@dataclass
+class GeneratedMpcs:
+    """What :func:`generate_mpcs` produced: the sizes of each generated Function, the wrapper files,
+    the rows of the C tables of MPCs and NLPs, and the prototypes of the wrappers."""
+
+    sizes: dict[str, dict[str, int]]
+    wrappers: list[dict[str, str]]
+    table_rows: list[str]
+    nl_rows: list[str]
+    prototypes: list[str]
+
+
+def generate_mpcs(prep: PreparedExport, root: Path, gen: Path) -> GeneratedMpcs:
+    """Generate every MPC's Functions into ``gen`` and their wrappers into ``root``."""
+    P = prep.prefix
+    sizes: dict[str, dict[str, int]] = {}
+    wrappers: list[dict[str, str]] = []
+    table_rows, prototypes = [], []
+    nl_rows: list[str] = []
+    for e in prep.exports:
+        if e.sqp is not None:
+            _generate_nonlinear(
+                prep, e, len(nl_rows), gen, root, sizes, wrappers, table_rows, nl_rows, prototypes
+            )
+            continue
+        m = e.mpc
+        entries = {}
+        for kind, fn in (("hard", e.hard), ("soft", e.soft)):
+            entry = f"{P}_casadi_{e.tag}_{kind}"
+            entries[kind] = entry
+            _generate_wrapped(
+                root,
+                gen,
+                f"{P}_qp_{e.tag}_{kind}",
+                [fn],
+                "qp_wrap.c.in",
+                f"int {entry}(const double* p, double* x, double* traj, double* violation, "
+                f"{P}_workspace* ws, int* exitflag);",
+                sizes,
+                wrappers,
+                prototypes,
+                daqp=True,
+                P=P,
+                entry=entry,
+                function_name=fn.name(),
+                mpc_name=m.hard.name,
+                kind=kind,
+            )
+        entries["outputs"] = _outputs_wrapper(
+            root,
+            gen,
+            P,
+            e.tag,
+            e.outputs,
+            m.hard.name,
+            sizes,
+            wrappers,
+            prototypes,
+            what="CondensedQp.outputs",
+            used_for="used by the previous-plan and zero-jerk fallbacks",
+            extra_res="",
+        )
+        soft_slices = m.soft_qp.output_slices  # the soft QP's outputs: the same named trajectories
+        if e.soft.nnz_out(1) != e.hard.nnz_out(1) or soft_slices != m.hard.output_slices:
+            raise RuntimeError(f"{e.tag}: hard and soft QPs have different output layouts")
+        jb, jc = _jerk_offsets(m, "jerk_b"), _jerk_offsets(m, "jerk_c")
+        has_frame = m.frame_angle_offset is not None
+        table_rows.append(
+            f'    {{"{m.hard.name}", {m.hard.n_decision}, {e.soft.nnz_out(0)}, {e.hard.nnz_out(1)}, '
+            f"{{{jb[0]}, {jb[1]}}}, {{{jc[0]}, {jc[1]}}}, {int(has_frame)}, "
+            f"{c_double(m.frame_angle_offset if has_frame else 0.0)}, {entries['hard']}, {entries['soft']}, "
+            f"{entries['outputs']}, -1}},  /* slot {e.slot}: {e.tag} */"
+        )
+        if e.hard.nnz_out(0) != m.hard.n_decision or m.hard.n_decision % m.N:
+            raise RuntimeError(f"{e.tag}: unexpected decision vector size {e.hard.nnz_out(0)}")
+
+    return GeneratedMpcs(sizes, wrappers, table_rows, nl_rows, prototypes)
+
+
+def generate_impact(
+    prep: PreparedExport, gen: Path
+) -> tuple[dict[str, list[str]], dict[str, dict[str, int]]]:
+    """Generate the impact estimators' Functions (``V``, ``V'`` of each axis' exact estimator, (28) of
+    each paper estimator) into ``gen``; their C names by kind, and their sizes."""
+    P = prep.prefix
+    psi = ca.SX.sym("psi")
+    impact_functions, names = [], {"V": [], "dV": [], "acc28": []}
+    for axis in AXIS_NAMES:
+        ex: ExactRotationImpactEstimator = prep.estimators["exact_rotation"][axis]
+        pa: PaperImpactEstimator = prep.estimators["paper"][axis]
+        V, dV = ex.potential_functions
+        for key, f in (("V", V), ("dV", dV), ("acc28", pa.acceleration_function)):
+            fname = f"{P}_impact_{key}_{axis}"
+            impact_functions.append(ca.Function(fname, [psi], [f(psi)], ["psi"], [key]))
+            names[key].append(fname)
+    _, impact_h = _generate(impact_functions, f"{P}_impact_gen", gen)
+    return names, _sizes(impact_h)
