@@ -180,7 +180,7 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
     # ---- example data -------------------------------------------------------------------------------
     example_info = None
     if example:
-        from toolbox.export.verify import (
+        from toolbox.export.recordings import (
             example_scenario,
             python_replay,
             record_scenarios,
