@@ -40,7 +40,7 @@ CALIBRATION_QUANTITIES = ("psi_dot_d",)
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class CalibrateSpec(_Strict):
@@ -410,10 +410,10 @@ def write_campaign_report(
 def load_campaign_spec(data: dict[str, Any], source: str) -> CampaignSpec:
     from pydantic import ValidationError
 
-    from toolbox.model.config import _format_validation_error
+    from toolbox.model.config import _format_validation_error, validate_strict
 
     try:
-        return CampaignSpec.model_validate(data)
+        return validate_strict(CampaignSpec, data)
     except ValidationError as err:
         raise ConfigError(_format_validation_error(f"{source}: campaign", err)) from None
 

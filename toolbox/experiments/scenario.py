@@ -23,7 +23,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -36,21 +36,30 @@ from toolbox.model.config import (
     load_robot,
     parse_controller,
     read_yaml,
+    validate_strict,
 )
 
 BACKEND_NAMES: tuple[str, ...] = ("reduced", "pybullet")
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+Force = Annotated[float, Field(ge=-1e4, le=1e4)]
+"""A force component, N: finite and at most 10 kN in magnitude."""
+Speed = Annotated[float, Field(ge=-20.0, le=20.0)]
+"""A velocity component, m/s: finite and at most 20 m/s in magnitude."""
 
 
 class PushSpec(_Strict):
     """One push on the upper body."""
 
-    force: tuple[float, float, float] = Field(description="Peak force (fx, fy, fz), world frame, N.")
+    force: tuple[Force, Force, Force] = Field(
+        description="Peak force (fx, fy, fz), world frame, N; each component in [-1e4, 1e4]."
+    )
     height: float = Field(gt=0.0, le=3.0, description="Height of the application point above the ground, m.")
-    start: float = Field(ge=0.0, description="Start time, s.")
+    start: float = Field(ge=0.0, le=600.0, description="Start time, s.")
     duration: float = Field(gt=0.0, le=60.0, description="Duration, s (> 0).")
     profile: Literal["constant", "ramp", "half_sine"] = Field(default="constant", description="Time profile.")
 
@@ -58,14 +67,18 @@ class PushSpec(_Strict):
 class InitialSpec(_Strict):
     """State at t = 0: standing on three wheels at the origin."""
 
-    base_velocity: tuple[float, float] = Field(default=(0.0, 0.0), description="(vx, vy), world frame, m/s.")
-    yaw: float = Field(default=0.0, description="Heading, rad.")
+    base_velocity: tuple[Speed, Speed] = Field(
+        default=(0.0, 0.0), description="(vx, vy), world frame, m/s; each in [-20, 20]."
+    )
+    yaw: float = Field(default=0.0, ge=-100.0, le=100.0, description="Heading, rad (finite, |yaw| ≤ 100).")
 
 
 class ReferenceSpec(_Strict):
     """References of the no-tilt MPC over the whole run."""
 
-    base_velocity: tuple[float, float] = Field(default=(0.0, 0.0), description="(vx, vy), world frame, m/s.")
+    base_velocity: tuple[Speed, Speed] = Field(
+        default=(0.0, 0.0), description="(vx, vy), world frame, m/s; each in [-20, 20]."
+    )
     yaw_rate: float = Field(default=0.0, ge=-5.0, le=5.0, description="Yaw rate, rad/s.")
 
 
@@ -127,7 +140,7 @@ def parse_scenario(data: dict[str, Any], path: Path) -> Scenario:
     """Validate a scenario dict read from ``path`` and load the configs it names."""
     source = str(path)
     try:
-        spec = ScenarioSpec.model_validate(data)
+        spec = validate_strict(ScenarioSpec, data)
     except ValidationError as err:
         raise ConfigError(_format_validation_error(source, err)) from None
     folder = path.parent

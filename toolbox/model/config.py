@@ -17,7 +17,9 @@ origin at the ground projection of the mobile-base CoM ``b``.
 
 from __future__ import annotations
 
+import json
 import math
+import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -34,9 +36,10 @@ NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
 
 class _Strict(BaseModel):
-    """Base of every config section: unknown keys are errors, values are validated on assignment."""
+    """Base of every config section: unknown keys are errors, every float is finite (NaN and ±inf are
+    rejected with the field's path), values are validated on assignment."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -144,6 +147,18 @@ class RobotConfig(_Strict):
         # the base CoM must lie strictly inside the support triangle, else the model makes no sense
         if min(a.d for a in self.tilt_axes.values()) <= self.support_margin:
             raise ValueError("support_margin must be smaller than every tilt axis distance d")
+        # d is a distance (unsigned): the origin (the CoMs at rest) must also be on the inner side of
+        # every edge, i.e. inside the triangle, else the robot stands outside its own support
+        (ax, ay), (bx, by), (cx, cy) = pos.values()
+        signs = [
+            (x2 - x1) * (0.0 - y1) - (y2 - y1) * (0.0 - x1)
+            for (x1, y1), (x2, y2) in (((ax, ay), (bx, by)), ((bx, by), (cx, cy)), ((cx, cy), (ax, ay)))
+        ]
+        if not (all(v > 0 for v in signs) or all(v < 0 for v in signs)):
+            raise ValueError(
+                "wheels.positions: the base CoM (the origin of the base frame) lies outside the support "
+                "triangle of the wheels"
+            )
         return self
 
 
@@ -274,7 +289,10 @@ class SupervisorConfig(_Strict):
     settle_time: NonNegativeFloat = Field(
         description="Time on three wheels before landing returns to no tilt, s."
     )
-    fallen_angle: PositiveFloat = Field(description="ψ beyond which the robot is declared fallen, rad.")
+    fallen_angle: PositiveFloat = Field(
+        le=math.pi / 2,
+        description="ψ beyond which the robot is declared fallen, rad (> tilt_detection_angle, ≤ π/2).",
+    )
     external_force_margin: float | None = Field(
         default=2.0,
         ge=0.0,
@@ -285,6 +303,20 @@ class SupervisorConfig(_Strict):
     impact_estimator: Literal["paper", "exact_rotation"] = Field(
         default="paper", description="'paper': (28)–(31); 'exact_rotation': from the exact model (3)."
     )
+
+    @model_validator(mode="after")
+    def _angles_ordered(self) -> SupervisorConfig:
+        if self.fallen_angle <= self.tilt_detection_angle:
+            raise ValueError(
+                f"supervisor.fallen_angle = {self.fallen_angle} rad must be > tilt_detection_angle = "
+                f"{self.tilt_detection_angle} rad"
+            )
+        if self.landed_angle >= self.tilt_detection_angle:
+            raise ValueError(
+                f"supervisor.landed_angle = {self.landed_angle} rad must be < tilt_detection_angle = "
+                f"{self.tilt_detection_angle} rad"
+            )
+        return self
 
 
 class SolverConfig(_Strict):
@@ -310,12 +342,14 @@ class SolverConfig(_Strict):
     soft_constraint_weight: float = Field(
         default=1e6,
         gt=0.0,
+        le=1e12,
         description="Weight of the squared slacks of the soft fallback problem (CoP, reach and Ψ ≥ 0 "
         "constraints); a linear term of the same weight makes the relaxation exact when feasible.",
     )
     max_condition_number: float = Field(
         default=1e9,
         gt=1.0,
+        le=1e15,
         description="Largest accepted condition number of the tilt matrix of (16); larger (N, T) pairs "
         "are refused because its inverse amplifies rounding errors.",
     )
@@ -368,35 +402,98 @@ def _format_validation_error(source: str, err: ValidationError) -> str:
     return f"{source}: {field}{msg}{got}{more}"
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """The safe YAML loader with two changes: a key repeated in one mapping is an error (the plain
+    loader keeps the last value silently), and ``1e-5`` is a float (YAML 1.1 wants ``1.0e-5``; the
+    plain loader reads ``1e-5`` as a string)."""
+
+
+def _construct_unique_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False):
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            first = seen.get(key)
+        except TypeError:  # an unhashable key: the plain constructor reports it
+            continue
+        if first is not None:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r} (first at line {first + 1})", key_node.start_mark
+            )
+        seen[key] = key_node.start_mark.line
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
+_EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
+_UniqueKeyLoader.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT, list("-+0123456789"))
+
+
+def _exponent_floats(data: Any) -> Any:
+    """``data`` with the strings a YAML 1.1 loader left for ``1e-5`` or ``1.0e6`` made floats."""
+    if isinstance(data, str):
+        return float(data.replace("_", "")) if _EXPONENT_FLOAT.match(data) else data
+    if isinstance(data, dict):
+        return {k: _exponent_floats(v) for k, v in data.items()}
+    if isinstance(data, list | tuple):
+        return [_exponent_floats(v) for v in data]
+    return data
+
+
 def read_yaml(path: str | Path, what: str = "config file") -> dict[str, Any]:
     """A YAML mapping from ``path``; :class:`ConfigError` in one line if the file is missing, is not
-    YAML, or is not a mapping (``what`` names the file in the message)."""
+    UTF-8 text, is not YAML, repeats a key in one mapping, or is not a mapping (``what`` names the
+    file in the message)."""
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"{p}: {what} not found")
     try:
-        data = yaml.safe_load(p.read_text())
+        text = p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{p}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})"
+        ) from None
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read the {what} ({exc.strerror})") from None
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 (a SafeLoader subclass)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{p}: not valid YAML{where}") from None
+        problem = getattr(exc, "problem", None)
+        detail = f": {problem}" if problem and problem.startswith("duplicate key") else ""
+        raise ConfigError(f"{p}: not valid YAML{where}{detail}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: top level must be a mapping of keys to values")
     return data
 
 
+def validate_strict(model: type[BaseModel], data: Any) -> Any:
+    """``model`` validated from ``data`` (what a YAML or JSON file gave) with strict types: a boolean or
+    a string where a number is expected is an error (lax validation reads ``true`` as 1.0 and ``"3"``
+    as 3.0), an integer field refuses 3.5, and, with the sections' ``allow_inf_nan=False``, NaN and
+    ±inf are refused with the field's path. Raises :class:`pydantic.ValidationError`.
+
+    The data goes through JSON so that lists validate as tuples (strict Python validation wants real
+    tuples); values JSON cannot hold (a YAML date) become strings, which then fail where a number is
+    expected. The one string accepted as a number is an exponent literal such as ``1.0e6``, which
+    ``yaml.safe_load`` (YAML 1.1) leaves as a string."""
+    text = json.dumps(_exponent_floats(data), allow_nan=True, default=str)
+    return model.model_validate_json(text, strict=True)
+
+
 def parse_robot(data: dict[str, Any], source: str = "robot config") -> RobotConfig:
-    """Validate a robot config given as a dict."""
+    """Validate a robot config given as a dict (strict types, see :func:`validate_strict`)."""
     try:
-        return RobotConfig.model_validate(data)
+        return validate_strict(RobotConfig, data)
     except ValidationError as err:
         raise ConfigError(_format_validation_error(source, err)) from None
 
 
 def parse_controller(data: dict[str, Any], source: str = "controller config") -> ControllerConfig:
-    """Validate a controller config given as a dict."""
+    """Validate a controller config given as a dict (strict types, see :func:`validate_strict`)."""
     try:
-        return ControllerConfig.model_validate(data)
+        return validate_strict(ControllerConfig, data)
     except ValidationError as err:
         raise ConfigError(_format_validation_error(source, err)) from None
 
