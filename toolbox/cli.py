@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -31,11 +32,57 @@ def _load_state_arg(text: str):
         path = Path(text[1:])
         if not path.is_file():
             raise StateError(f"--state file {path} not found")
-        text = path.read_text()
+        try:
+            text = path.read_bytes().decode("utf-8")
+        except UnicodeDecodeError:
+            raise StateError(f"--state file {path} is not UTF-8 text") from None
+        except OSError as exc:
+            raise StateError(f"--state file {path}: cannot read it ({exc.strerror})") from None
     try:
-        return json.loads(text)
+        return json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise StateError(f"--state is not valid JSON ({exc.msg} at position {exc.pos})") from None
+
+
+def _reject_constant(name: str) -> float:
+    """JSON has no NaN or Infinity; Python's reader accepts them unless told not to."""
+    from toolbox.exceptions import StateError
+
+    raise StateError(f"--state: {name} is not a number (JSON has no NaN or Infinity)")
+
+
+def _unique_keys(pairs: list[tuple[str, object]]) -> dict[str, object]:
+    """A JSON object whose keys are all different (Python's reader keeps the last of a repeated key)."""
+    from toolbox.exceptions import StateError
+
+    out: dict[str, object] = {}
+    for k, v in pairs:
+        if k in out:
+            raise StateError(f"--state: key '{k}' is repeated in one object")
+        out[k] = v
+    return out
+
+
+def _check_positive_int(value: int | None, option: str, high: int) -> None:
+    """ToolboxError unless ``value`` (a command-line option) is None or an integer in [1, high]."""
+    if value is not None and not 1 <= value <= high:
+        raise ToolboxError(f"{option} must be an integer in [1, {high}], got {value}")
+
+
+def _check_video(path: str) -> None:
+    """Everything --video needs, checked before the simulation: the suffix, a writable folder, ffmpeg."""
+    import shutil
+
+    video = Path(path)
+    if video.suffix.lower() not in (".gif", ".mp4"):
+        raise ToolboxError(f"--video {video}: the file must end in .gif or .mp4")
+    if video.is_dir():
+        raise ToolboxError(f"--video {video}: is a folder, give a file name ending in .gif or .mp4")
+    _check_writable(video.parent, f"--video {video}: folder")
+    if video.exists() and not os.access(video, os.W_OK):
+        raise ToolboxError(f"--video {video}: the file exists and is not writable")
+    if video.suffix.lower() == ".mp4" and shutil.which("ffmpeg") is None:
+        raise ToolboxError(f"--video {video}: MP4 needs ffmpeg, which is not installed here; use a .gif name")
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -94,10 +141,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     from toolbox.experiments.runner import run_scenario, write_results
     from toolbox.experiments.scenario import load_scenario
 
+    _check_positive_int(args.workers, "--workers", 256)
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("reports") / scenario.name
     _check_writable(out)
     if scenario.spec.campaign is not None:
+        for flag, given in (("--video", args.video), ("--gui", args.gui)):
+            if given:
+                raise ToolboxError(f"{flag} applies to a single run, not to a campaign")
         return _run_campaign(scenario, out, args)
     backend = args.backend or scenario.spec.backend
     plant_options = {}
@@ -105,8 +156,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         if backend != "pybullet":
             raise ToolboxError("--gui needs the pybullet backend (--backend pybullet)")
         plant_options["gui"] = True
-    if args.video and Path(args.video).suffix.lower() not in (".gif", ".mp4"):
-        raise ToolboxError(f"--video {args.video}: the file must end in .gif or .mp4")
+    if args.video:
+        _check_video(args.video)
     result = run_scenario(
         scenario, backend=backend, progress=not args.no_progress, plant_options=plant_options
     )
@@ -118,6 +169,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         paths["video"] = render_video(result.log, result.summary, Robot(scenario.robot_config), args.video)
     s = result.summary
     outcome = "recovered" if s["recovered"] else ("FELL" if s["fell"] else "not recovered")
+    if s.get("invalid"):
+        outcome += f" (invalid run: {s['invalid']})"
     states = " -> ".join(f"{x['state']}@{x['t']:.2f}s" for x in s["states"])
     impact = "none" if s["psi_dot_impact"] is None else f"{s['psi_dot_impact']:.3f} rad/s"
     print(f"{scenario.name} [{s['backend']}]: {outcome}; states {states}; tilt axes {s['tilt_axes'] or '-'}")
@@ -149,21 +202,33 @@ def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
     for s in summaries:
         impact = "-" if s["psi_dot_impact"] is None else f"{s['psi_dot_impact']:.2f}"
         outcome = "recovered" if s["recovered"] else "FELL" if s["fell"] else "not recovered"
+        if s.get("invalid"):
+            outcome += " (invalid)"
+        name = s["run"] + (" (reused)" if s.get("reused") else "")
         print(
-            f"  {s['run']:<24} {outcome:<13} psi_dot_d {s['psi_dot_d']:.2f} psi_max {s['psi_max']:.3f} "
+            f"  {name:<24} {outcome:<13} psi_dot_d {s['psi_dot_d']:.2f} psi_max {s['psi_max']:.3f} "
             f"impact {impact} l_r {s['l_r']:.2f}"
         )
     print(f"  wrote {out / 'report.md'}, {out / 'report.png'}, {out / 'results.json'}, {out / 'runs'}/")
     return 0
 
 
-def _check_writable(folder: Path) -> None:
-    """Fail before running if ``folder`` cannot be created or written."""
+def _check_writable(folder: Path, option: str = "--out") -> None:
+    """Fail before running if ``folder`` cannot be created or written: its nearest existing ancestor must
+    be a folder in which a file can really be created (permissions alone miss read-only mounts, and
+    root passes every permission check)."""
+    import tempfile
+
     probe = folder
     while not probe.exists():
         probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK):
-        raise ToolboxError(f"--out {folder}: not a writable folder ({probe} is not writable)")
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise ToolboxError(f"{option} {folder}: not a writable folder ({probe} is not writable)")
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        raise ToolboxError(f"{option} {folder}: not a writable folder ({probe}: {exc.strerror})") from None
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
@@ -174,15 +239,21 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
     path = Path(args.file)
     try:
-        data = yaml.safe_load(path.read_text()) if path.is_file() else None
-    except yaml.YAMLError:
-        data = None
+        data = yaml.safe_load(path.read_bytes().decode("utf-8")) if path.is_file() else None
+    except (yaml.YAMLError, UnicodeDecodeError, OSError):
+        data = None  # load_scenario below reports the file's problem in one line
     keys = set(data) if isinstance(data, dict) else set()
     if {"robot", "controller"} <= keys:
         s = load_scenario(path)
+        runs = ""
+        if s.spec.campaign is not None:
+            from toolbox.experiments.campaign import expand_runs, resolve_runs
+
+            n = len(resolve_runs(expand_runs(s.data, s.spec.campaign), path))
+            runs = f", a campaign of {n} valid runs"
         print(
             f"{path}: valid scenario '{s.name}' ({len(s.spec.pushes)} push(es), {s.spec.duration} s, "
-            f"backend {s.spec.backend})"
+            f"backend {s.spec.backend}{runs})"
         )
     elif "horizon" in keys:
         load_controller(path)
@@ -198,6 +269,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_export(args: argparse.Namespace) -> int:
     """``toolbox export``: the controller of a robot and controller config as a C library."""
     from toolbox.export import prepare_export, write_export
+
+    _check_positive_int(args.jobs, "--jobs", 256)
+    if not (math.isfinite(args.tolerance) and 0.0 < args.tolerance <= 1.0):
+        raise ToolboxError(f"--tolerance must be a number in (0, 1], got {args.tolerance}")
 
     def say(msg: str) -> None:
         print(f"toolbox export: {msg}", file=sys.stderr, flush=True)
@@ -241,9 +316,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from toolbox.experiments.compare import run_comparison
     from toolbox.experiments.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
     if not 0.0 < args.horizon <= 2.0:
         raise ToolboxError(f"--horizon must be in (0, 2] s, got {args.horizon}")
+    scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("reports") / scenario.name / "compare"
     _check_writable(out)
     paths = run_comparison(

@@ -15,8 +15,12 @@ A scenario file becomes a campaign when it has a ``campaign`` section::
         pushes.0.duration: [0.2, 0.4]
 
 Each finished run is written at once to ``<out>/runs/<run name>/`` (summary, log, plots; the summary
-last, with a hash of the run's specification). Re-running the campaign skips the runs whose summary
-exists with the same hash, so an interrupted campaign resumes without redoing finished runs.
+last, with the run's resume key, :func:`resume_key`). Re-running the campaign reuses the runs whose
+summary is valid and has the same key, so an interrupted campaign resumes without redoing finished
+runs; the key covers the run, the scenario, the content of the robot and controller configs (after
+overrides), the backend and the toolbox version, so an edited config redoes the runs. The report says
+which runs were reused (``reused`` in ``results.json``). Run names are unique (a grid value -90
+is ``m90``), and a campaign whose names would still collide is refused before anything runs.
 """
 
 from __future__ import annotations
@@ -163,6 +167,7 @@ def expand_runs(base: dict[str, Any], spec: CampaignSpec) -> list[tuple[RunSpec,
                 dv["name"] = f"{run.name}__{vname}"
                 expanded.append((run.model_copy(update={"name": dv["name"]}), dv))
         out = expanded
+    _check_unique_names(out)
     return out
 
 
@@ -172,14 +177,73 @@ def variant_of(run_name: str) -> str | None:
 
 
 def _label(path: str, value: Any) -> str:
-    text = json.dumps(value, separators=(",", ":"))
-    text = "".join(c if c.isalnum() or c in ".-" else "-" for c in text).strip("-")
-    return f"{path.split('.')[-1]}{text}"
+    """``<last path part><value>``, readable and a valid folder name: see :func:`value_label`."""
+    return f"{path.split('.')[-1]}{value_label(value)}"
 
 
-def _hash(run: RunSpec, scenario: dict[str, Any], backend: str) -> str:
-    blob = json.dumps({"run": run.model_dump(), "scenario": scenario, "backend": backend}, sort_keys=True)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+def value_label(value: Any) -> str:
+    """A grid value as a run-name fragment (letters, digits, '.', '_', '-'), distinct for distinct
+    numbers: a minus sign becomes 'm' (-90 → ``m90``, 1e-05 → ``1em05``), list items are joined by '-'
+    ([90, 0, 0] → ``90-0-0``, [-90, 0, 0] → ``m90-0-0``), mapping items are ``key.value``. Other
+    characters of strings become '.', so two different strings can still collide: :func:`expand_runs`
+    refuses a campaign whose run names collide."""
+    if isinstance(value, bool) or value is None:
+        return json.dumps(value)
+    if isinstance(value, int | float):
+        text = repr(value) if isinstance(value, float) else str(value)
+        text = text.replace("e-", "em").replace("e+", "e")
+        return "m" + text[1:] if text.startswith("-") else text
+    if isinstance(value, list | tuple):
+        return "-".join(value_label(v) for v in value) or "empty"
+    if isinstance(value, dict):
+        return "-".join(f"{value_label(str(k))}.{value_label(v)}" for k, v in value.items()) or "empty"
+    text = "".join(c if c.isalnum() or c in "._" else "." for c in str(value))
+    return text or "empty"
+
+
+def _check_unique_names(runs: list[tuple[RunSpec, dict[str, Any]]]) -> None:
+    """ConfigError (before anything runs) if two runs of a campaign have the same name."""
+    seen: dict[str, int] = {}
+    for i, (run, _) in enumerate(runs):
+        if run.name in seen:
+            raise ConfigError(
+                f"campaign: runs {seen[run.name] + 1} and {i + 1} are both named '{run.name}' (their "
+                "results would overwrite each other); rename a run or change a grid value"
+            )
+        seen[run.name] = i
+
+
+def resume_key(run: RunSpec, scenario: dict[str, Any], backend: str, resolved: Any = None) -> str:
+    """The hash a finished run is reused under: the run's specification, its scenario as written, the
+    backend, the toolbox version and, with ``resolved`` (a parsed
+    :class:`~toolbox.experiments.scenario.Scenario`), the content of the robot and controller configs
+    it names (after the overrides), so that editing a config file redoes the runs that use it."""
+    from toolbox import __version__
+
+    blob: dict[str, Any] = {
+        "run": run.model_dump(mode="json"),
+        "scenario": scenario,
+        "backend": backend,
+        "toolbox": __version__,
+    }
+    if resolved is not None:
+        blob["robot_config"] = resolved.robot_config.model_dump(mode="json")
+        blob["controller_config"] = resolved.controller_config.model_dump(mode="json")
+    text = json.dumps(blob, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def finished_summary(summary_path: Path, key: str, name: str) -> dict[str, Any] | None:
+    """The summary of a finished run at ``summary_path`` if it is valid and has resume key ``key``;
+    None (the run is redone) if it is missing, unreadable, not UTF-8, not JSON, not an object, of
+    another run or of another key."""
+    try:
+        old = json.loads(summary_path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    if not isinstance(old, dict) or old.get("spec_hash") != key or old.get("run") != name:
+        return None
+    return old
 
 
 # --------------------------------------------------------------------------------------------------
@@ -289,6 +353,20 @@ def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
 # --------------------------------------------------------------------------------------------------
 
 
+def resolve_runs(runs: list[tuple[RunSpec, dict[str, Any]]], path: Path) -> list[Any]:
+    """Each run's :class:`~toolbox.experiments.scenario.Scenario` (configs loaded and validated);
+    :class:`ConfigError` naming the run at the first invalid one (a grid value, an override)."""
+    from toolbox.experiments.scenario import parse_scenario
+
+    resolved = []
+    for run, data in runs:
+        try:
+            resolved.append(parse_scenario(data, path))
+        except ConfigError as exc:
+            raise ConfigError(f"campaign run '{run.name}': {exc}") from None
+    return resolved
+
+
 def run_campaign(
     scenario_data: dict[str, Any],
     path: Path,
@@ -304,23 +382,17 @@ def run_campaign(
     Runs go to a local process pool of ``workers`` processes (default: the spec's, else the cores),
     or, with ``dask`` (or the spec's ``dask``) the address of a Dask scheduler, to that cluster.
     """
-    from toolbox.experiments.scenario import parse_scenario
-
-    runs = expand_runs(scenario_data, spec)
+    runs = expand_runs(scenario_data, spec)  # run names unique, else ConfigError
+    resolved = resolve_runs(runs, path)  # every run validated before any starts
     payloads, done = [], {}
-    for run, data in runs:
-        parse_scenario(data, path)  # validate every run before starting any (one-line errors)
-        h = _hash(run, data, backend)
+    atomic.remove_stale_temporaries(out_dir)  # left by a killed campaign
+    for (run, data), sc in zip(runs, resolved, strict=True):
+        h = resume_key(run, data, backend, sc)
         run_out = out_dir / "runs" / run.name
-        summary_path = run_out / "summary.json"
-        if summary_path.is_file():
-            try:
-                old = json.loads(summary_path.read_text())
-            except json.JSONDecodeError:
-                old = {}
-            if old.get("spec_hash") == h:
-                done[run.name] = old
-                continue
+        old = finished_summary(run_out / "summary.json", h, run.name)
+        if old is not None:
+            done[run.name] = {**old, "reused": True}
+            continue
         payloads.append(
             {
                 "run": run.model_dump(),
@@ -364,7 +436,7 @@ def run_campaign(
     finally:
         if bar is not None:
             bar.close()
-    summaries = [done[run.name] for run, _ in runs if run.name in done]
+    summaries = [{"reused": False, **done[run.name]} for run, _ in runs if run.name in done]
     write_campaign_report(summaries, spec, scenario_data, out_dir)
     return summaries
 
@@ -403,8 +475,21 @@ def write_campaign_report(
         md, png = comparison_report(summaries, scenario)
     else:
         md, png = table_report(summaries, scenario)
+    md += _reuse_note(summaries)
     atomic.write_bytes(out / "report.png", png)
     atomic.write_text(out / "report.md", md)
+
+
+def _reuse_note(summaries: list[dict[str, Any]]) -> str:
+    """The report's note of which runs were reused from a previous invocation (same resume key)."""
+    reused = [s["run"] for s in summaries if s.get("reused")]
+    if not reused:
+        return f"\nAll {len(summaries)} runs were run by this invocation.\n"
+    names = ", ".join(f"`{n}`" for n in reused)
+    return (
+        f"\n{len(reused)} of {len(summaries)} runs reused from a previous invocation (same resume key: run, "
+        f"scenario, resolved robot and controller configs, backend, toolbox version): {names}.\n"
+    )
 
 
 def load_campaign_spec(data: dict[str, Any], source: str) -> CampaignSpec:

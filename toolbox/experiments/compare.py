@@ -32,6 +32,7 @@ import numpy as np
 
 from toolbox import atomic
 from toolbox.control.impact import make_impact_estimator
+from toolbox.exceptions import ToolboxError
 from toolbox.model.config import AXIS_NAMES
 from toolbox.model.equations import tilt_dynamics_exact, tilt_relation_coefficients
 from toolbox.model.robot import Robot
@@ -569,6 +570,12 @@ def run_comparison(
         runs[name] = (log, pushes)
     robot = Robot(scenario.robot_config)
     result = compare_logs(robot, runs, horizon)
+    if not result["windows"] and not result["impacts"]:
+        peak = max(float(np.max(log["psi"])) for log, _ in runs.values())
+        raise ToolboxError(
+            f"{scenario.path}: nothing to compare: the robot never tilted beyond 0.01 rad on backend "
+            f"'{backend}' (largest tilt {peak:.4f} rad); use a stronger push"
+        )
     out = out or Path("reports") / scenario.name / "compare"
     paths = write_comparison(result, out, scenario.name, backend)
     campaign = scenario.spec.campaign

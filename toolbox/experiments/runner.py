@@ -7,7 +7,10 @@ and more. :func:`write_results` writes ``summary.json``, ``log.npz`` and the plo
 
 Summary fields (SI units):
 
-* ``recovered``: not fallen, and the run ends on three wheels in the supervisor state 'no_tilt';
+* ``recovered``: not fallen, and the run ends on three wheels in the supervisor state 'no_tilt', and
+  the run is not ``invalid``;
+* ``invalid``: null, or why the run cannot count as a recovery whatever its end state: non-finite
+  states or commands in the log, or every MPC solve of the run failed (:func:`run_invalid_reason`);
 * ``fell``: the plant fell or the supervisor reached 'fallen';
 * ``states``: supervisor states visited, in order, with entry times;
 * ``tilt_axis``: the edge the robot tilted most about (at ``psi_max``; null if it never tilted beyond
@@ -300,6 +303,37 @@ def _touchdowns_from_log(a: dict[str, np.ndarray]) -> list[tuple[float, float]]:
     return [(float(a["t"][i + 1]), float(min(a["psi_dot"][i], 0.0))) for i in idx if not a["fallen"][i + 1]]
 
 
+FAILED_FALLBACKS = ("previous_plan", "zero_jerk")
+"""Fallbacks that mean both the hard and the soft QP failed: the command did not come from a solve."""
+
+_FINITE_LOG_KEYS = (
+    "b",
+    "c",
+    "yaw",
+    "psi",
+    "psi_dot",
+    "psi_ddot",
+    "cop",
+    "observed_psi",
+    "observed_psi_dot",
+    "command_base_velocity",
+    "command_upper_body_velocity",
+)
+
+
+def run_invalid_reason(a: dict[str, np.ndarray]) -> str | None:
+    """Why the log ``a`` of a run cannot count as a recovery, or None: non-finite states or commands,
+    or no MPC solve that succeeded (every control step fell back to the previous plan or zero jerk)."""
+    bad = [k for k in _FINITE_LOG_KEYS if k in a and not np.all(np.isfinite(a[k]))]
+    if bad:
+        return f"non-finite values in the log ({', '.join(bad)})"
+    fb = a["fallback"][a["fallback"] >= 0]
+    failed = {FALLBACK_CODE[f] for f in FAILED_FALLBACKS}
+    if fb.size and all(int(c) in failed for c in fb):
+        return f"every one of the {fb.size} MPC solves failed (fallback {' or '.join(FAILED_FALLBACKS)})"
+    return None
+
+
 def summarize(
     scenario: Scenario,
     backend: str,
@@ -320,6 +354,8 @@ def summarize(
     fell = bool(a["fallen"].any()) or controller.supervisor.state == "fallen"
     final_state = controller.supervisor.state
     recovered = (not fell) and final_state == "no_tilt" and a["tilt_axis"][-1] < 0
+    invalid = run_invalid_reason(a)
+    recovered = recovered and invalid is None
     transitions = controller.supervisor.transitions
     states = [{"state": "no_tilt", "t": 0.0}] + [
         {"state": tr.to_state, "t": round(float(tr.t), 6), "reason": tr.reason} for tr in transitions
@@ -381,6 +417,7 @@ def summarize(
         "duration_s": sim_time,
         "wall_time_s": float(wall_time),
         "realtime_factor": float(sim_time / wall_time) if wall_time > 0 else math.inf,
+        "invalid": invalid,
         "psi_dot_impact_limit": controller.config.supervisor.psi_dot_impact_limit,
         "base_velocity_limit": controller.robot.limits.base_velocity,
     }
@@ -392,6 +429,7 @@ def write_results(result: RunResult, scenario: Scenario, out_dir: str | Path) ->
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    atomic.remove_stale_temporaries(out, recursive=False)  # of a killed write into this folder
     paths = {"log": out / "log.npz", "plots": out / "plots.png", "summary": out / "summary.json"}
     atomic.write_npz(paths["log"], result.log)
     atomic.write_bytes(paths["plots"], plot_run(result.log, result.summary, scenario))

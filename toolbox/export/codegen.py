@@ -40,7 +40,6 @@ import os
 import re
 import shutil
 import string
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -601,8 +600,11 @@ def write_export(prep: PreparedExport, example: bool = True, progress=None) -> E
     ``example`` also records the example data (a closed-loop run of the medium push on the reduced
     model with the Python controller, ~3 s): ``example/states.csv`` and ``commands_python.csv``.
     """
+    from toolbox.export.staging import make_staging, remove_stale_staging
+
     say = progress or (lambda msg: None)
-    staging = Path(tempfile.mkdtemp(prefix="toolbox_export_"))
+    remove_stale_staging()  # those of killed exports
+    staging = make_staging()
     try:
         result = _write_into(prep, staging, example, say)
         out = prep.out

@@ -122,7 +122,32 @@ def pack_parameters(
 def _axis_triplet(d: Any, key: str) -> np.ndarray:
     if not isinstance(d, dict) or set(d) != {"x", "y"}:
         raise StateError(f"state key '{key}' must be an object with keys 'x' and 'y'")
-    return np.array([_array(d["x"], (3,), f"{key}.x"), _array(d["y"], (3,), f"{key}.y")])
+    return np.array([_user_array(d["x"], 3, f"{key}.x"), _user_array(d["y"], 3, f"{key}.y")])
+
+
+USER_STATE_BOUNDS: dict[str, tuple[float, float]] = {
+    "position": (-1e4, 1e4),  # m
+    "velocity": (-20.0, 20.0),  # m/s
+    "acceleration": (-1e3, 1e3),  # m/s²
+    "psi": (0.0, math.pi / 2),  # rad: ψ ≥ 0 about the active axis, beyond π/2 the robot lies on the floor
+    "psi_dot": (-1e3, 1e3),  # rad/s
+    "psi_ddot": (-1e5, 1e5),  # rad/s²
+    "yaw": (-1e3, 1e3),  # rad
+    "yaw_rate": (-100.0, 100.0),  # rad/s
+}
+"""Ranges of the numbers of a ``toolbox plan`` state (JSON): finite and physically possible."""
+
+_TRIPLET = ("position", "velocity", "acceleration")
+
+
+def _user_array(value: Any, n: int, key: str, kinds: tuple[str, ...] = _TRIPLET) -> list[float]:
+    """``n`` numbers of a JSON state (booleans and strings refused), each in its kind's range."""
+    if not isinstance(value, list) or len(value) != n:
+        raise StateError(f"state key '{key}' must have shape ({n},) (a list of {n} numbers), got {value!r}")
+    out = []
+    for i, (v, kind) in enumerate(zip(value, kinds if len(kinds) == n else kinds[:1] * n, strict=True)):
+        out.append(_number(v, f"{key}[{i}]", kind))
+    return out
 
 
 _STATE_KEYS = {"b", "c", "psi", "yaw", "yaw_rate", "references"}
@@ -147,9 +172,9 @@ def state_from_json(data: Any) -> tuple[MpcState, References]:
     state = MpcState(
         b=_axis_triplet(data["b"], "b"),
         c=_axis_triplet(data["c"], "c"),
-        psi=data.get("psi", [0.0, 0.0, 0.0]),
-        yaw=_number(data.get("yaw", 0.0), "yaw"),
-        yaw_rate=_number(data.get("yaw_rate", 0.0), "yaw_rate"),
+        psi=_user_array(data.get("psi", [0.0, 0.0, 0.0]), 3, "psi", ("psi", "psi_dot", "psi_ddot")),
+        yaw=_number(data.get("yaw", 0.0), "yaw", "yaw"),
+        yaw_rate=_number(data.get("yaw_rate", 0.0), "yaw_rate", "yaw_rate"),
     )
     r = data.get("references", {})
     if not isinstance(r, dict):
@@ -157,18 +182,27 @@ def state_from_json(data: Any) -> tuple[MpcState, References]:
     unknown = set(r) - _REF_KEYS
     if unknown:
         raise StateError(f"unknown references key(s) {sorted(unknown)}; allowed: {sorted(_REF_KEYS)}")
+    def ref(key: str, kind: str) -> np.ndarray:
+        return np.array(_user_array(r.get(key, [0.0, 0.0]), 2, f"references.{key}", (kind,)))
+
     refs = References(
-        base_velocity=_array(r.get("base_velocity", [0, 0]), (2,), "references.base_velocity"),
-        base_position=None
-        if "base_position" not in r
-        else _array(r["base_position"], (2,), "references.base_position"),
-        cop_offset=_array(r.get("cop_offset", [0, 0]), (2,), "references.cop_offset"),
-        upper_body_offset=_array(r.get("upper_body_offset", [0, 0]), (2,), "references.upper_body_offset"),
+        base_velocity=ref("base_velocity", "velocity"),
+        base_position=None if "base_position" not in r else ref("base_position", "position"),
+        cop_offset=ref("cop_offset", "position"),
+        upper_body_offset=ref("upper_body_offset", "position"),
     )
     return state, refs
 
 
-def _number(v: Any, key: str) -> float:
+def _number(v: Any, key: str, kind: str | None = None) -> float:
+    """A number of a JSON state: not a boolean or a string, finite, and in ``USER_STATE_BOUNDS[kind]``."""
     if isinstance(v, bool) or not isinstance(v, int | float):
         raise StateError(f"state key '{key}' must be a number, got {v!r}")
-    return float(v)
+    x = float(v)
+    if not math.isfinite(x):
+        raise StateError(f"state key '{key}' must be a finite number, got {x}")
+    if kind is not None:
+        lo, hi = USER_STATE_BOUNDS[kind]
+        if not lo <= x <= hi:
+            raise StateError(f"state key '{key}' ({kind}) must be in [{lo:g}, {hi:g}], got {x:g}")
+    return x
