@@ -179,6 +179,23 @@ YAML_CASES = [
         "duplicate key 'horizon'",
     ),
     ("not-utf8", "scenario", b"name: caf\xe9\nduration: 1\n", "not UTF-8"),
+    ("recursive-alias", "scenario", b"name: x\nduration: 1\nd: &a [*a]\n", "contains itself"),
+    (
+        "alias-bomb",
+        "scenario",
+        b"a: &a [1,1,1,1,1,1,1,1,1,1]\n"
+        + b"".join(
+            f"{chr(98 + i)}: &{chr(98 + i)} [{', '.join(['*' + chr(97 + i)] * 10)}]\n".encode()
+            for i in range(6)
+        ),
+        "through YAML aliases",
+    ),
+    (
+        "variant-separator",
+        "scenario",
+        _with(SCENARIO, "campaign", {"grid": {"duration": [0.2]}, "variants": {"a__b": {}}}),
+        "no '__'",
+    ),
     ("empty-file", "scenario", b"", "top level must be a mapping"),
 ]
 

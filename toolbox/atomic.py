@@ -82,6 +82,19 @@ def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     write_bytes(path, buf.getvalue())
 
 
+def cannot_create_in(folder: str | Path) -> str | None:
+    """None if a file can really be created in the existing ``folder``, else why not (one phrase).
+
+    Permission bits alone are not enough: a read-only mount passes ``os.access`` for root, and root
+    passes every permission check; so an anonymous temporary file is created and dropped."""
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
+    return None
+
+
 def pid_alive(pid: int) -> bool:
     """Whether a process ``pid`` exists on this machine (a zombie counts as gone)."""
     if pid <= 0:

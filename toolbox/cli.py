@@ -217,18 +217,16 @@ def _check_writable(folder: Path, option: str = "--out") -> None:
     """Fail before running if ``folder`` cannot be created or written: its nearest existing ancestor must
     be a folder in which a file can really be created (permissions alone miss read-only mounts, and
     root passes every permission check)."""
-    import tempfile
+    from toolbox import atomic
 
     probe = folder
     while not probe.exists():
         probe = probe.parent
     if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
         raise ToolboxError(f"{option} {folder}: not a writable folder ({probe} is not writable)")
-    try:
-        with tempfile.TemporaryFile(dir=probe):
-            pass
-    except OSError as exc:
-        raise ToolboxError(f"{option} {folder}: not a writable folder ({probe}: {exc.strerror})") from None
+    why = atomic.cannot_create_in(probe)
+    if why is not None:
+        raise ToolboxError(f"{option} {folder}: not a writable folder ({probe}: {why})")
 
 
 def cmd_validate(args: argparse.Namespace) -> int:

@@ -160,8 +160,11 @@ def expand_runs(base: dict[str, Any], spec: CampaignSpec) -> list[tuple[RunSpec,
     if spec.variants:
         expanded = []
         for vname, overrides in spec.variants.items():
-            if not vname.replace("_", "").replace("-", "").isalnum():
-                raise ConfigError(f"campaign.variants: name {vname!r} must be letters, digits, '_' or '-'")
+            if not vname.replace("_", "").replace("-", "").isalnum() or "__" in vname:
+                raise ConfigError(
+                    f"campaign.variants: name {vname!r} must be letters, digits, '_' or '-' (no '__', "
+                    "which separates a run from its variant)"
+                )
             for run, d in out:
                 dv = deep_merge(d, overrides)
                 dv["name"] = f"{run.name}__{vname}"

@@ -46,6 +46,7 @@ from typing import Any
 
 import casadi as ca
 
+from toolbox import atomic
 from toolbox.control.controller import MpcSet, build_mpcs
 from toolbox.control.impact import (
     IMPACT_ESTIMATOR_KINDS,
@@ -230,6 +231,9 @@ def _check_output_folder(out: Path, force: bool) -> None:
     target = out if out.exists() else probe
     if not target.is_dir() or not os.access(target, os.W_OK | os.X_OK):
         raise ToolboxError(f"--out {out}: not a writable folder ({target} is not writable)")
+    why = atomic.cannot_create_in(target)
+    if why is not None:
+        raise ToolboxError(f"--out {out}: not a writable folder ({target}: {why})")
     if out.exists() and not os.access(out.parent, os.W_OK | os.X_OK):
         raise ToolboxError(f"--out {out}: its parent {out.parent} is not writable (the folder is replaced)")
 

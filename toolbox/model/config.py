@@ -440,6 +440,31 @@ def _exponent_floats(data: Any) -> Any:
     return data
 
 
+MAX_EXPANDED_NODES = 1_000_000
+"""Most values (counted with repetition) a YAML file may expand to through its aliases."""
+MAX_DEPTH = 100
+"""Deepest nesting of mappings and lists in a YAML file."""
+
+
+def _alias_problem(data: Any) -> str | None:
+    """Why ``data`` (as read from YAML) cannot be a config: an alias that contains itself (a cycle) or
+    that expands beyond :data:`MAX_EXPANDED_NODES` values; None if it is fine. Stops early."""
+    count = 0
+    stack: list[tuple[Any, int]] = [(data, 0)]
+    while stack:
+        node, depth = stack.pop()
+        count += 1
+        if count > MAX_EXPANDED_NODES:
+            return f"expands to more than {MAX_EXPANDED_NODES} values through YAML aliases"
+        if depth > MAX_DEPTH:
+            return f"nested deeper than {MAX_DEPTH} levels (or a YAML alias contains itself)"
+        if isinstance(node, dict):
+            stack.extend((v, depth + 1) for v in node.values())
+        elif isinstance(node, list):
+            stack.extend((v, depth + 1) for v in node)
+    return None
+
+
 def read_yaml(path: str | Path, what: str = "config file") -> dict[str, Any]:
     """A YAML mapping from ``path``; :class:`ConfigError` in one line if the file is missing, is not
     UTF-8 text, is not YAML, repeats a key in one mapping, or is not a mapping (``what`` names the
@@ -465,6 +490,9 @@ def read_yaml(path: str | Path, what: str = "config file") -> dict[str, Any]:
         raise ConfigError(f"{p}: not valid YAML{where}{detail}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: top level must be a mapping of keys to values")
+    problem = _alias_problem(data)
+    if problem is not None:
+        raise ConfigError(f"{p}: {problem}")
     return data
 
 
