@@ -616,3 +616,14 @@ def test_a_run_without_finite_values_or_successful_solves_is_invalid():
     assert run_invalid_reason(log) is None
     log["command_base_velocity"][3, 1] = np.nan
     assert "command_base_velocity" in run_invalid_reason(log)
+
+
+def test_rewriting_a_file_removes_the_temporary_of_its_killed_write(tmp_path):
+    host, dead = atomic.host_tag(), _dead_pid()
+    mine = tmp_path / f".summary.json.{host}-{dead}.abc_1234.tmp"
+    other = tmp_path / f".log.npz.{host}-{dead}.abc_1234.tmp"
+    mine.write_text("half")
+    other.write_text("half")
+    atomic.write_json(tmp_path / "summary.json", {"ok": True})
+    assert not mine.exists() and other.exists()  # only the rewritten file's leftovers
+    assert json.loads((tmp_path / "summary.json").read_text()) == {"ok": True}

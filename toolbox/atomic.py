@@ -14,6 +14,7 @@ writer is provably gone (same host, process no longer alive, or older than a day
 from __future__ import annotations
 
 import contextlib
+import glob
 import io
 import json
 import os
@@ -50,9 +51,14 @@ def current_umask() -> int:
 
 
 def write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically, with mode 0666 & ~umask."""
+    """Write ``data`` to ``path`` atomically, with mode 0666 & ~umask; first remove the stale
+    temporaries a killed write of the same file left (:func:`is_stale_temporary`)."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
+    for old in p.parent.glob(f".{glob.escape(p.name)}.*.tmp"):  # of a killed write of this file
+        if is_stale_temporary(old):
+            with contextlib.suppress(OSError):
+                old.unlink()
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.{host_tag()}-{os.getpid()}.", suffix=".tmp", dir=p.parent)
     try:
         with os.fdopen(fd, "wb") as f:
