@@ -297,6 +297,9 @@ CLI_CASES = [
         "--jobs",
     ),
     ("compare-horizon-nan", ["compare", "$SCENARIO", "--horizon", "nan"], "--horizon"),
+    ("workers-not-int", ["run", "$SCENARIO", "--workers", "abc"], "argument --workers: invalid int value"),
+    ("backend-choice", ["run", "$SCENARIO", "--backend", "gazebo"], "argument --backend: invalid choice"),
+    ("missing-argument", ["compare"], "compare: the following arguments are required: scenario"),
 ]
 
 

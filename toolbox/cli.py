@@ -327,8 +327,18 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors as one line ``toolbox: error: …`` (exit 2), like every other error
+    (``--help`` still prints the usage)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        command = self.prog.removeprefix("toolbox").strip()
+        where = f"{command}: " if command else ""
+        self.exit(EXIT_USAGE, f"toolbox: error: {where}{message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="toolbox", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="toolbox", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("plan", help="solve one MPC problem and print the plan")
@@ -412,7 +422,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error (one line, status 2) or --help (status 0)
+        return int(exc.code or 0)
     try:
         return args.func(args)
     except ToolboxError as exc:
