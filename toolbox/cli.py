@@ -42,6 +42,8 @@ def _load_state_arg(text: str):
         return json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise StateError(f"--state is not valid JSON ({exc.msg} at position {exc.pos})") from None
+    except RecursionError:
+        raise StateError("--state is nested too deeply to be a state") from None
 
 
 def _reject_constant(name: str) -> float:
@@ -230,15 +232,13 @@ def _check_writable(folder: Path, option: str = "--out") -> None:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    import yaml
-
     from toolbox.experiments.scenario import load_scenario
-    from toolbox.model.config import load_controller, load_robot
+    from toolbox.model.config import load_controller, load_robot, read_yaml
 
     path = Path(args.file)
     try:
-        data = yaml.safe_load(path.read_bytes().decode("utf-8")) if path.is_file() else None
-    except (yaml.YAMLError, UnicodeDecodeError, OSError):
+        data = read_yaml(path)
+    except ToolboxError:
         data = None  # load_scenario below reports the file's problem in one line
     keys = set(data) if isinstance(data, dict) else set()
     if {"robot", "controller"} <= keys:

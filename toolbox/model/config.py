@@ -482,6 +482,8 @@ def read_yaml(path: str | Path, what: str = "config file") -> dict[str, Any]:
         raise ConfigError(f"{p}: cannot read the {what} ({exc.strerror})") from None
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 (a SafeLoader subclass)
+    except RecursionError:
+        raise ConfigError(f"{p}: nested deeper than {MAX_DEPTH} levels") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
