@@ -179,6 +179,7 @@ YAML_CASES = [
         "duplicate key 'horizon'",
     ),
     ("not-utf8", "scenario", b"name: caf\xe9\nduration: 1\n", "not UTF-8"),
+    ("deep-nesting", "scenario", b"name: x\nd: " + b"[" * 5000 + b"]" * 5000 + b"\n", "nested deeper"),
     ("recursive-alias", "scenario", b"name: x\nduration: 1\nd: &a [*a]\n", "contains itself"),
     (
         "alias-bomb",
@@ -245,6 +246,7 @@ CLI_CASES = [
         "references.base_velocity[0]",
     ),
     ("state-repeated-key", [*PLAN, "--state", '{"b": 1, ' + _state()[1:]], "key 'b' is repeated"),
+    ("state-deep-nesting", [*PLAN, "--state", "[" * 5000 + "]" * 5000], "nested too deeply"),
     ("workers-negative", ["run", "$SCENARIO", "--workers", "-3"], "--workers"),
     ("video-suffix", ["run", "$SCENARIO", "--video", "$TMP/v.avi"], "--video"),
     ("video-under-a-file", ["run", "$SCENARIO", "--video", "$SCENARIO/v.gif"], "--video"),
