@@ -632,3 +632,16 @@ def test_rewriting_a_file_removes_the_temporary_of_its_killed_write(tmp_path):
     atomic.write_json(tmp_path / "summary.json", {"ok": True})
     assert not mine.exists() and other.exists()  # only the rewritten file's leftovers
     assert json.loads((tmp_path / "summary.json").read_text()) == {"ok": True}
+
+
+def test_a_summary_with_non_finite_numbers_is_written_as_json_nulls():
+    from toolbox.experiments.runner import _nonfinite_to_null
+
+    summary = {"psi_max": NAN, "solve_time_s": {"max": INF, "median": 1e-3}, "states": [{"t": -INF}], "ok": 1}
+    out = _nonfinite_to_null(summary)
+    assert json.loads(json.dumps(out, allow_nan=False)) == {
+        "psi_max": None,
+        "solve_time_s": {"max": None, "median": 1e-3},
+        "states": [{"t": None}],
+        "ok": 1,
+    }

@@ -208,11 +208,16 @@ def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
             outcome += " (invalid)"
         name = s["run"] + (" (reused)" if s.get("reused") else "")
         print(
-            f"  {name:<24} {outcome:<13} psi_dot_d {s['psi_dot_d']:.2f} psi_max {s['psi_max']:.3f} "
-            f"impact {impact} l_r {s['l_r']:.2f}"
+            f"  {name:<24} {outcome:<13} psi_dot_d {_num(s['psi_dot_d'], '.2f')} psi_max "
+            f"{_num(s['psi_max'], '.3f')} impact {impact} l_r {_num(s['l_r'], '.2f')}"
         )
     print(f"  wrote {out / 'report.md'}, {out / 'report.png'}, {out / 'results.json'}, {out / 'runs'}/")
     return 0
+
+
+def _num(value: float | None, spec: str) -> str:
+    """``value`` formatted with ``spec``; '-' for None (a non-finite number of an invalid run)."""
+    return "-" if value is None else format(value, spec)
 
 
 def _check_writable(folder: Path, option: str = "--out") -> None:

@@ -423,6 +423,17 @@ def summarize(
     }
 
 
+def _nonfinite_to_null(value: Any) -> Any:
+    """``value`` with every NaN or ±inf float replaced by None (JSON null), recursively."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _nonfinite_to_null(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_nonfinite_to_null(v) for v in value]
+    return value
+
+
 def write_results(result: RunResult, scenario: Scenario, out_dir: str | Path) -> dict[str, Path]:
     """Write ``summary.json``, ``log.npz`` and ``plots.png`` into ``out_dir`` (atomically each)."""
     from toolbox.reports.plots import plot_run
@@ -433,5 +444,6 @@ def write_results(result: RunResult, scenario: Scenario, out_dir: str | Path) ->
     paths = {"log": out / "log.npz", "plots": out / "plots.png", "summary": out / "summary.json"}
     atomic.write_npz(paths["log"], result.log)
     atomic.write_bytes(paths["plots"], plot_run(result.log, result.summary, scenario))
-    atomic.write_json(paths["summary"], result.summary)  # last: its presence means the run is complete
+    # last: its presence means the run is complete; JSON has no NaN (an invalid run may hold some)
+    atomic.write_json(paths["summary"], _nonfinite_to_null(result.summary))
     return paths
