@@ -57,7 +57,9 @@ class CalibrateSpec(_Strict):
     target: float = Field(gt=0.0, le=10.0, description="Target value (rad/s for psi_dot_d).")
     push: int = Field(default=0, ge=0, description="Index of the push whose force is searched.")
     force_min: float = Field(default=1.0, gt=0.0, description="Lower end of the search, N.")
-    force_max: float = Field(default=600.0, gt=0.0, description="Upper end of the search, N.")
+    force_max: float = Field(
+        default=600.0, gt=0.0, le=1e4, description="Upper end of the search, N (≤ 1e4, a push's bound)."
+    )
     tolerance: float = Field(default=0.01, gt=0.0, description="Accepted |error| of the quantity.")
     max_iterations: int = Field(default=30, ge=1, le=100, description="Bisection steps at most.")
 
