@@ -11,7 +11,7 @@ from typing import Any, Literal
 from pydantic import Field, ValidationError, model_validator
 
 from toolbox.exceptions import ConfigError
-from toolbox.model.config import _format_validation_error
+from toolbox.model.config import _format_validation_error, validate_strict
 from toolbox.model.strict import Strict as _Strict
 
 CALIBRATION_QUANTITIES = ("psi_dot_d",)
@@ -27,7 +27,9 @@ class CalibrateSpec(_Strict):
     target: float = Field(gt=0.0, le=10.0, description="Target value (rad/s for psi_dot_d).")
     push: int = Field(default=0, ge=0, description="Index of the push whose force is searched.")
     force_min: float = Field(default=1.0, gt=0.0, description="Lower end of the search, N.")
-    force_max: float = Field(default=600.0, gt=0.0, description="Upper end of the search, N.")
+    force_max: float = Field(
+        default=600.0, gt=0.0, le=1e4, description="Upper end of the search, N (≤ 1e4, a push's bound)."
+    )
     tolerance: float = Field(default=0.01, gt=0.0, description="Accepted |error| of the quantity.")
     max_iterations: int = Field(default=30, ge=1, le=100, description="Bisection steps at most.")
 
@@ -84,6 +86,6 @@ def load_campaign_spec(data: dict[str, Any], source: str) -> CampaignSpec:
     """``data`` (the ``campaign`` section read from ``source``) validated; one-line
     :class:`~toolbox.exceptions.ConfigError` when wrong."""
     try:
-        return CampaignSpec.model_validate(data)
+        return validate_strict(CampaignSpec, data)
     except ValidationError as err:
         raise ConfigError(_format_validation_error(f"{source}: campaign", err)) from None

@@ -23,7 +23,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError, model_validator
 
@@ -36,6 +36,7 @@ from toolbox.model.config import (
     load_robot,
     parse_controller,
     read_yaml,
+    validate_strict,
 )
 from toolbox.model.strict import Strict as _Strict
 from toolbox.plants.base import Push
@@ -44,18 +45,25 @@ from toolbox.plants.registry import plant_names
 BACKEND_NAMES: tuple[str, ...] = plant_names()
 """The backends a scenario may name (the registered plants, :mod:`toolbox.plants.registry`)."""
 
+Speed = Annotated[float, Field(ge=-20.0, le=20.0)]
+"""A velocity component, m/s: finite and at most 20 m/s in magnitude."""
+
 
 class InitialSpec(_Strict):
     """State at t = 0: standing on three wheels at the origin."""
 
-    base_velocity: tuple[float, float] = Field(default=(0.0, 0.0), description="(vx, vy), world frame, m/s.")
-    yaw: float = Field(default=0.0, description="Heading, rad.")
+    base_velocity: tuple[Speed, Speed] = Field(
+        default=(0.0, 0.0), description="(vx, vy), world frame, m/s; each in [-20, 20]."
+    )
+    yaw: float = Field(default=0.0, ge=-100.0, le=100.0, description="Heading, rad (finite, |yaw| ≤ 100).")
 
 
 class ReferenceSpec(_Strict):
     """References of the no-tilt MPC over the whole run."""
 
-    base_velocity: tuple[float, float] = Field(default=(0.0, 0.0), description="(vx, vy), world frame, m/s.")
+    base_velocity: tuple[Speed, Speed] = Field(
+        default=(0.0, 0.0), description="(vx, vy), world frame, m/s; each in [-20, 20]."
+    )
     yaw_rate: float = Field(default=0.0, ge=-5.0, le=5.0, description="Yaw rate, rad/s.")
 
 
@@ -117,7 +125,7 @@ def parse_scenario(data: dict[str, Any], path: Path) -> Scenario:
     """Validate a scenario dict read from ``path`` and load the configs it names."""
     source = str(path)
     try:
-        spec = ScenarioSpec.model_validate(data)
+        spec = validate_strict(ScenarioSpec, data)
     except ValidationError as err:
         raise ConfigError(_format_validation_error(source, err)) from None
     folder = path.parent

@@ -42,7 +42,6 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,6 +59,7 @@ from toolbox.export.prepare import (  # noqa: F401  (the request's names, re-exp
     prepare_export,
     qp_functions,
 )
+from toolbox.export.staging import make_staging, remove_stale_staging
 from toolbox.export.templating import c_double, render, workspace_sizes, write_templates  # noqa: F401
 
 
@@ -122,7 +122,8 @@ def write_export(prep: PreparedExport, example: bool = True, progress=None) -> E
     model with the Python controller, ~3 s): ``example/states.csv`` and ``commands_python.csv``.
     """
     say = progress or (lambda msg: None)
-    staging = Path(tempfile.mkdtemp(prefix="toolbox_export_"))
+    remove_stale_staging()  # those of killed exports
+    staging = make_staging()
     try:
         result = _write_into(prep, staging, example, say)
         out = prep.out

@@ -14,7 +14,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationEr
 
 from toolbox.exceptions import ConfigError
 
-STRICT_CONFIG = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+STRICT_CONFIG = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
 """The pydantic settings shared by every strict model."""
 
 
@@ -29,7 +29,8 @@ FiniteFloat = Annotated[float, BeforeValidator(_not_a_bool), Field(allow_inf_nan
 
 
 class Strict(BaseModel):
-    """Base of every config section: unknown keys are errors, values are validated, instances frozen."""
+    """Base of every config section: unknown keys are errors, every float is finite (NaN and ±inf are
+    rejected with the field's path), values are validated, instances frozen."""
 
     model_config = STRICT_CONFIG
 

@@ -12,7 +12,7 @@ motion of the base, and the upper body relative to it), as the MPCs use them.
 from __future__ import annotations
 
 import math
-from typing import Literal, Protocol
+from typing import Annotated, Literal, Protocol
 
 import numpy as np
 from pydantic import Field
@@ -21,6 +21,10 @@ from toolbox.control.types import Command, PlantState
 from toolbox.model.strict import Strict
 
 PushProfile = Literal["constant", "ramp", "half_sine"]
+
+
+Force = Annotated[float, Field(ge=-1e4, le=1e4)]
+"""A force component, N: finite and at most 10 kN in magnitude."""
 
 
 class Push(Strict):
@@ -35,9 +39,11 @@ class Push(Strict):
         profile: 'constant' (a box), 'ramp' (linear from 0 to the peak at the end) or 'half_sine'.
     """
 
-    force: tuple[float, float, float] = Field(description="Peak force (fx, fy, fz), world frame, N.")
+    force: tuple[Force, Force, Force] = Field(
+        description="Peak force (fx, fy, fz), world frame, N; each component in [-1e4, 1e4]."
+    )
     height: float = Field(gt=0.0, le=3.0, description="Height of the application point above the ground, m.")
-    start: float = Field(ge=0.0, description="Start time, s.")
+    start: float = Field(ge=0.0, le=600.0, description="Start time, s.")
     duration: float = Field(gt=0.0, le=60.0, description="Duration, s (> 0).")
     profile: PushProfile = Field(default="constant", description="Time profile.")
 
