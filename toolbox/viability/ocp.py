@@ -1,0 +1,416 @@
+"""The largest recoverable tilt rate: free-final-time optimal control on the tilt model, by IPOPT.
+
+Problem (along the tilt direction x of one axis, SI units). State ``x = (ψ, ψ̇, b̄, b̄̇, b̄̈, k, k̇, k̈)``
+with ``k = c̄ − b̄`` the upper body's bar offset; input ``u = (b̄⃛, k⃛)``, piecewise constant over N
+intervals of a common free length h (so the touchdown time is ``T = N h``). Dynamics: ψ̈ from
+:func:`toolbox.model.equations.tilt_dynamics_along_direction` (``model='exact'``: exact rotation (3),
+both point masses, heights changing with ψ) or from the linear relation (7)
+(:func:`~toolbox.model.equations.tilt_relation_residual`, ``model='linear'``); the rest is a chain of
+integrators. Direct multiple shooting with RK4 (2 sub-steps per interval).
+
+* fixed ψ(0) and base / upper-body state at t = 0; ψ̇(0) free and **maximised**;
+* path, at the nodes: ``0 ≤ ψ ≤ π/2``, ``|b̄̇| ≤ v``, ``|b̄̈| ≤ a``, ``|b̄⃛| ≤ j`` (if bounded),
+  ``reach_min ≤ k ≤ reach_max``, vertical contact force ≥ 0;
+* touchdown: ``ψ(T) = 0``, ``ψ̇(T) ≥ −ψ̇_lim``;
+* ``h ∈ [min_interval, max_interval]``;
+* objective ``−ψ̇(0) + 1e-7 Σ h ((b̄⃛/50)² + (k⃛/50)²)`` (the tiny term keeps the Hessian regular).
+
+Each optimum is *certified*: its inputs are re-simulated from its initial state by RK4 with 40 sub-steps
+per interval of the same equations, and the largest |ψ| difference at the nodes is reported.
+What happens after touchdown (stopping the base on three wheels) is not part of the problem.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from toolbox.exceptions import ConfigError
+from toolbox.model.config import AXIS_NAMES
+from toolbox.model.equations import (
+    TwoMassParameters,
+    tilt_dynamics_along_direction,
+    tilt_relation_residual,
+)
+from toolbox.model.robot import Robot
+from toolbox.viability.limits import ViabilityLimits, passive_limit, rigid_pendulum
+
+MODELS: tuple[str, ...] = ("exact", "linear")
+"""Tilt models of the problem: 'exact' (rotation (3)) or 'linear' (relation (7))."""
+
+STATE_NAMES: tuple[str, ...] = ("psi", "psi_dot", "b_pos", "b_vel", "b_acc", "offset", "offset_vel", "offset_acc")
+INPUT_NAMES: tuple[str, ...] = ("jerk_b", "jerk_offset")
+
+RK4_STEPS = 2
+"""RK4 sub-steps per interval in the optimal control problem."""
+CERTIFY_STEPS = 40
+"""RK4 sub-steps per interval of the certifying re-simulation."""
+CERTIFY_TOLERANCE = 1e-2
+"""rad: a certification residual above this marks the result 'failed' (the discretisation is off)."""
+JERK_SCALE = 50.0
+"""m/s³: scale of the jerks in the regularisation."""
+REGULARISATION = 1e-7
+
+
+@dataclass(frozen=True)
+class ViabilityResult:
+    """The largest recoverable initial tilt rate from one state, with its optimal recovery.
+
+    Attributes:
+        psi: initial tilt ψ(0), rad.
+        psi_dot_max: largest ψ̇(0) from which the robot can touch down within the limits, rad/s
+            (never NaN; meaningful when ``status`` is not 'failed').
+        status: 'optimal' (IPOPT converged), 'acceptable' (IPOPT's acceptable level) or 'failed'
+            (no convergence, or a certification residual above :data:`CERTIFY_TOLERANCE`).
+        touchdown_time: T, s.
+        touchdown_rate: ψ̇(T), rad/s (≤ 0).
+        certification_residual: max |ψ_fine − ψ_ocp| over the nodes, rad (fine RK4 re-simulation).
+        trajectory: arrays at the N + 1 nodes (``t`` s and :data:`STATE_NAMES`, plus
+            ``normal_force`` N) and over the N intervals (``jerk_b``, ``jerk_offset`` m/s³).
+        solve_time_s: wall time of the solve (build excluded), s.
+        iterations: IPOPT iterations.
+        ipopt_status: IPOPT's return status.
+    """
+
+    psi: float
+    psi_dot_max: float
+    status: str
+    touchdown_time: float
+    touchdown_rate: float
+    certification_residual: float
+    trajectory: dict[str, np.ndarray] = field(repr=False)
+    solve_time_s: float
+    iterations: int = 0
+    ipopt_status: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """True unless the status is 'failed'."""
+        return self.status != "failed"
+
+    def to_dict(self, trajectory: bool = True) -> dict:
+        """JSON-ready dict (the trajectory as lists, optional)."""
+        d = {
+            "psi": self.psi,
+            "psi_dot_max": self.psi_dot_max,
+            "status": self.status,
+            "touchdown_time": self.touchdown_time,
+            "touchdown_rate": self.touchdown_rate,
+            "certification_residual": self.certification_residual,
+            "solve_time_s": self.solve_time_s,
+            "iterations": self.iterations,
+            "ipopt_status": self.ipopt_status,
+        }
+        if trajectory:
+            d["trajectory"] = {k: np.asarray(v, float).tolist() for k, v in self.trajectory.items()}
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ViabilityResult:
+        """Inverse of :meth:`to_dict`."""
+        traj = {k: np.asarray(v, float) for k, v in d.get("trajectory", {}).items()}
+        return cls(
+            psi=float(d["psi"]),
+            psi_dot_max=float(d["psi_dot_max"]),
+            status=str(d["status"]),
+            touchdown_time=float(d["touchdown_time"]),
+            touchdown_rate=float(d["touchdown_rate"]),
+            certification_residual=float(d["certification_residual"]),
+            trajectory=traj,
+            solve_time_s=float(d["solve_time_s"]),
+            iterations=int(d.get("iterations", 0)),
+            ipopt_status=str(d.get("ipopt_status", "")),
+        )
+
+
+# --------------------------------------------------------------------------------------------------
+# Dynamics and integrators (CasADi Functions, cached per parameters)
+# --------------------------------------------------------------------------------------------------
+
+
+def _psi_dd_linear(P: TwoMassParameters, d: float, b, bdd, k, kdd, psi):
+    """ψ̈ solved from the linear relation (7) (affine in ψ̈), with ``c̄ = b̄ + k``."""
+    s = ca.SX.sym("psi_dd")
+    r = tilt_relation_residual(P, d, b, b + k, bdd, bdd + kdd, psi, s)
+    return ca.substitute(-r / ca.jacobian(r, s), s, 0.0)
+
+
+@lru_cache(maxsize=16)
+def dynamics(P: TwoMassParameters, d: float, model: str) -> ca.Function:
+    """``f(x, u) -> (ẋ, normal_force)`` of the problem's state (see the module docstring)."""
+    x, u = ca.SX.sym("x", 8), ca.SX.sym("u", 2)
+    psi, psi_dot, b, bd, bdd, k, kd, kdd = (x[i] for i in range(8))
+    exact_dd, normal = tilt_dynamics_along_direction(P, d, b, bd, bdd, k, kd, kdd, psi, psi_dot)
+    if model == "exact":
+        psi_dd = exact_dd
+    else:
+        psi_dd = _psi_dd_linear(P, d, b, bdd, k, kdd, psi)
+    xdot = ca.vertcat(psi_dot, psi_dd, bd, bdd, u[0], kd, kdd, u[1])
+    return ca.Function("viability_dynamics", [x, u], [xdot, normal])
+
+
+@lru_cache(maxsize=32)
+def rk4(P: TwoMassParameters, d: float, model: str, steps: int) -> ca.Function:
+    """``F(x, u, h) -> x(h)``: ``steps`` RK4 sub-steps of :func:`dynamics` over one interval h."""
+    f = dynamics(P, d, model)
+    x, u, h = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("h")
+    dt = h / steps
+    xk = x
+    for _ in range(steps):
+        k1 = f(xk, u)[0]
+        k2 = f(xk + dt / 2 * k1, u)[0]
+        k3 = f(xk + dt / 2 * k2, u)[0]
+        k4 = f(xk + dt * k3, u)[0]
+        xk = xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function(f"rk4_{steps}", [x, u, h], [xk])
+
+
+def simulate(
+    robot: Robot, axis: str, x0: np.ndarray, jerks: np.ndarray, h: float, *, model: str = "exact",
+    steps: int = CERTIFY_STEPS,
+) -> np.ndarray:
+    """States (N + 1, 8) at the nodes from ``x0`` (8,) under piecewise-constant ``jerks`` (N, 2), each
+    held for ``h`` s, integrated by RK4 with ``steps`` sub-steps per interval (open loop)."""
+    F = rk4(robot.params, robot.axis(axis).d, model, int(steps))
+    jerks = np.asarray(jerks, float).reshape(-1, 2)
+    N = jerks.shape[0]
+    out = np.empty((N + 1, 8))
+    out[0] = np.asarray(x0, float)
+    Fm = F.mapaccum(N)
+    X = np.asarray(Fm(out[0], jerks.T, h)).T
+    out[1:] = X
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# The problem
+# --------------------------------------------------------------------------------------------------
+
+
+def _check_args(robot: Robot, axis: str, limits: ViabilityLimits, psi: float, model: str, intervals: int,
+                base_velocity: float, base_acceleration: float, offset: float, offset_vel: float) -> None:
+    if axis not in AXIS_NAMES:
+        raise ConfigError(f"axis must be one of {list(AXIS_NAMES)}, got {axis!r}")
+    if model not in MODELS:
+        raise ConfigError(f"model must be one of {list(MODELS)}, got {model!r}")
+    if not isinstance(limits, ViabilityLimits):
+        raise ConfigError(f"limits must be a ViabilityLimits, got {type(limits).__name__}")
+    if not (isinstance(intervals, int) and 10 <= intervals <= 2000):
+        raise ConfigError(f"intervals must be an integer in [10, 2000], got {intervals!r}")
+    if not (math.isfinite(psi) and 0.0 <= psi < math.pi / 2):
+        raise ConfigError(f"psi must be in [0, pi/2) rad, got {psi!r}")
+    for name, v in (("base_velocity", base_velocity), ("base_acceleration", base_acceleration),
+                    ("upper_body_offset", offset), ("upper_body_velocity", offset_vel)):
+        if not math.isfinite(v):
+            raise ConfigError(f"{name} must be finite, got {v!r}")
+    if abs(base_velocity) > limits.base_velocity:
+        raise ConfigError(
+            f"base_velocity must be within ±{limits.base_velocity} m/s (limits.base_velocity), got {base_velocity}"
+        )
+    if abs(base_acceleration) > limits.base_acceleration:
+        raise ConfigError(
+            f"base_acceleration must be within ±{limits.base_acceleration} m/s² (limits.base_acceleration), "
+            f"got {base_acceleration}"
+        )
+    lo, hi = limits.reach
+    if not lo <= offset <= hi:
+        raise ConfigError(f"upper_body_offset must be in [{lo}, {hi}] m (limits.reach), got {offset}")
+
+
+def _initial_guess(robot: Robot, axis: str, x0: np.ndarray, N: int, model: str,
+                   h_bounds: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, float]:
+    """A passive (zero-jerk, base acceleration and upper-body motion zeroed) simulation until touchdown,
+    started at 80 % of the passive limit (or at ψ̇ = 0 beyond the top); states (N+1, 8), jerks, h."""
+    psi0 = float(x0[0])
+    pend = rigid_pendulum(robot, axis)
+    start = x0.copy()
+    start[4] = start[6] = start[7] = 0.0
+    start[1] = 0.8 * passive_limit(robot, axis, psi0) if psi0 < pend.top_angle else 0.0
+    dt = 0.005
+    F = rk4(robot.params, robot.axis(axis).d, model, 1)
+    xs = [start]
+    t_td = None
+    for i in range(int(6.0 / dt)):
+        xn = np.asarray(F(xs[-1], [0.0, 0.0], dt)).ravel()
+        xs.append(xn)
+        if xn[0] <= 0.0:
+            t_td = (i + 1) * dt
+            break
+    if t_td is None:  # does not come back passively: a straight line down in 1 s
+        T = float(np.clip(1.0, N * h_bounds[0], N * h_bounds[1]))
+        X = np.tile(start, (N + 1, 1))
+        X[:, 0] = np.linspace(psi0, 0.0, N + 1)
+        X[:, 1] = -psi0 / T
+        return X, np.zeros((N, 2)), T / N
+    T = float(np.clip(t_td, N * h_bounds[0], N * h_bounds[1]))
+    ts = np.arange(len(xs)) * dt
+    arr = np.array(xs)
+    tn = np.linspace(0.0, min(T, ts[-1]), N + 1)
+    X = np.column_stack([np.interp(tn, ts, arr[:, i]) for i in range(8)])
+    X[:, 0] = np.maximum(X[:, 0], 0.0)
+    X[-1, 0] = 0.0
+    return X, np.zeros((N, 2)), T / N
+
+
+def _guess_from(result: ViabilityResult, N: int) -> tuple[np.ndarray, np.ndarray, float]:
+    tr = result.trajectory
+    t = np.asarray(tr["t"], float)
+    s_old = t / t[-1]
+    s_new = np.linspace(0.0, 1.0, N + 1)
+    X = np.column_stack([np.interp(s_new, s_old, tr[name]) for name in STATE_NAMES])
+    sm_old = 0.5 * (s_old[1:] + s_old[:-1])
+    sm_new = 0.5 * (s_new[1:] + s_new[:-1])
+    U = np.column_stack([np.interp(sm_new, sm_old, tr[name]) for name in INPUT_NAMES])
+    return X, U, float(t[-1]) / N
+
+
+_IPOPT_OPTIONS = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "ipopt.tol": 1e-9,
+    "ipopt.acceptable_tol": 1e-6,
+    "ipopt.acceptable_iter": 10,
+    "ipopt.max_iter": 3000,
+    "ipopt.mu_strategy": "adaptive",
+    "print_time": False,
+    "expand": True,
+}
+
+
+def max_recoverable_rate(
+    robot: Robot,
+    axis: str,
+    limits: ViabilityLimits,
+    psi: float,
+    *,
+    base_velocity: float = 0.0,
+    base_acceleration: float = 0.0,
+    upper_body_offset: float = 0.0,
+    upper_body_velocity: float = 0.0,
+    model: str = "exact",
+    intervals: int = 150,
+    warm_start: ViabilityResult | None = None,
+    min_interval: float = 0.004,
+    max_interval: float = 0.02,
+) -> ViabilityResult:
+    """Largest ψ̇(0) from which the robot can touch down about ``axis`` within ``limits``.
+
+    Args:
+        robot: the robot (masses, heights, axis distance d).
+        axis: 'front', 'left' or 'right'.
+        limits: actuation limits along the tilt direction and the touchdown bound.
+        psi: initial tilt ψ(0), rad, in [0, π/2).
+        base_velocity, base_acceleration: initial b̄̇ (m/s) and b̄̈ (m/s²) along the tilt direction.
+        upper_body_offset, upper_body_velocity: initial ``c̄ − b̄`` (m) and its rate (m/s) along the tilt
+            direction; its acceleration starts at 0.
+        model: 'exact' (rotation (3)) or 'linear' (relation (7)).
+        intervals: N, shooting intervals.
+        warm_start: a previous result (e.g. the neighbouring grid point) used as initial guess.
+        min_interval, max_interval: bounds on the interval length h, s (T = N h).
+
+    Returns:
+        :class:`ViabilityResult`; a solver failure is ``status='failed'``, never an exception.
+        Bad arguments raise :class:`~toolbox.exceptions.ConfigError`.
+    """
+    psi = float(psi)
+    _check_args(robot, axis, limits, psi, model, intervals, base_velocity, base_acceleration,
+                upper_body_offset, upper_body_velocity)
+    if not (0.0 < min_interval <= max_interval <= 1.0):
+        raise ConfigError(
+            f"need 0 < min_interval <= max_interval <= 1 s, got {min_interval}, {max_interval}"
+        )
+    N = intervals
+    d = robot.axis(axis).d
+    P = robot.params
+    x0 = np.array([psi, 0.0, 0.0, base_velocity, base_acceleration, upper_body_offset,
+                   upper_body_velocity, 0.0])
+    F = rk4(P, d, model, RK4_STEPS).map(N)
+    f = dynamics(P, d, model)
+
+    opti = ca.Opti()
+    X = opti.variable(8, N + 1)
+    U = opti.variable(2, N)
+    h = opti.variable()
+    opti.minimize(-X[1, 0] + REGULARISATION * h * ca.sumsqr(U / JERK_SCALE))
+    opti.subject_to(X[:, 1:] == F(X[:, :-1], U, ca.repmat(h, 1, N)))
+    opti.subject_to(X[0, 0] == psi)
+    opti.subject_to(X[2:, 0] == x0[2:])
+    opti.subject_to(opti.bounded(min_interval, h, max_interval))
+    opti.subject_to(opti.bounded(0.0, X[0, 1:N], math.pi / 2))
+    opti.subject_to(X[0, N] == 0.0)
+    opti.subject_to(X[1, N] >= -limits.psi_dot_impact_limit)
+    opti.subject_to(opti.bounded(-limits.base_velocity, X[3, 1:], limits.base_velocity))
+    opti.subject_to(opti.bounded(-limits.base_acceleration, X[4, 1:], limits.base_acceleration))
+    opti.subject_to(opti.bounded(limits.reach[0], X[5, 1:], limits.reach[1]))
+    if limits.base_jerk is not None:
+        opti.subject_to(opti.bounded(-limits.base_jerk, U[0, :], limits.base_jerk))
+    normal = f.map(N)(X[:, :-1], U)[1]  # vertical contact force at the nodes 0..N-1, N
+    opti.subject_to(normal >= 0.0)
+
+    h_bounds = (min_interval, max_interval)
+    if warm_start is not None and warm_start.trajectory:
+        Xg, Ug, hg = _guess_from(warm_start, N)
+        Xg[0] = x0
+        Xg[0, 1] = warm_start.psi_dot_max
+    else:
+        Xg, Ug, hg = _initial_guess(robot, axis, x0, N, model, h_bounds)
+    opti.set_initial(X, Xg.T)
+    opti.set_initial(U, Ug.T)
+    opti.set_initial(h, float(np.clip(hg, min_interval, max_interval)))
+    opti.solver("ipopt", dict(_IPOPT_OPTIONS))
+
+    t0 = time.perf_counter()
+    try:
+        sol = opti.solve_limited()
+        stats = opti.stats()
+        get = sol.value
+    except RuntimeError:
+        stats = opti.stats()
+        get = opti.debug.value
+    solve_time = time.perf_counter() - t0
+    ipopt_status = str(stats.get("return_status", "unknown"))
+    iterations = int(stats.get("iter_count", 0))
+    Xs = np.asarray(get(X), float).reshape(8, N + 1).T
+    Us = np.asarray(get(U), float).reshape(2, N).T
+    hs = float(get(h))
+    if ipopt_status == "Solve_Succeeded":
+        status = "optimal"
+    elif ipopt_status == "Solved_To_Acceptable_Level":
+        status = "acceptable"
+    else:
+        status = "failed"
+    finite = bool(np.all(np.isfinite(Xs)) and np.all(np.isfinite(Us)) and math.isfinite(hs))
+    if finite:
+        fine = simulate(robot, axis, Xs[0], Us, hs, model=model, steps=CERTIFY_STEPS)
+        residual = float(np.max(np.abs(fine[:, 0] - Xs[:, 0])))
+        nf = np.asarray(f.map(N + 1)(Xs.T, np.vstack([Us, Us[-1:]]).T)[1]).ravel()
+    else:
+        residual, nf = math.inf, np.full(N + 1, math.nan)
+        Xs = np.nan_to_num(Xs)
+        Us = np.nan_to_num(Us)
+        hs = hs if math.isfinite(hs) else 0.0
+    if not math.isfinite(residual) or residual > CERTIFY_TOLERANCE:
+        status = "failed"
+    traj = {"t": np.arange(N + 1) * hs}
+    for i, name in enumerate(STATE_NAMES):
+        traj[name] = Xs[:, i]
+    for i, name in enumerate(INPUT_NAMES):
+        traj[name] = Us[:, i]
+    traj["normal_force"] = nf
+    return ViabilityResult(
+        psi=psi,
+        psi_dot_max=float(Xs[0, 1]),
+        status=status,
+        touchdown_time=N * hs,
+        touchdown_rate=float(Xs[N, 1]),
+        certification_residual=residual if math.isfinite(residual) else 1e300,
+        trajectory=traj,
+        solve_time_s=solve_time,
+        iterations=iterations,
+        ipopt_status=ipopt_status,
+    )
