@@ -2,17 +2,25 @@
 
 Stage between :mod:`toolbox.mpc` and :mod:`toolbox.control`; imports only :mod:`toolbox.model`,
 :mod:`toolbox.exceptions` and :mod:`toolbox.atomic`.
+
+* :func:`passive_limit`: closed form, no actuation (rigid two-mass pendulum about the edge);
+* :func:`max_recoverable_rate`: free-final-time optimal control from one state (IPOPT);
+* :func:`viability_region`: ψ̇_max(ψ) over a grid, :class:`ViabilityRegion` with JSON persistence.
 """
 
 from toolbox.viability.limits import ViabilityLimits, passive_limit, rigid_pendulum, robot_config_hash
 from toolbox.viability.ocp import ViabilityResult, max_recoverable_rate, simulate
+from toolbox.viability.region import ViabilityRegion, parse_grid, viability_region
 
 __all__ = [
     "ViabilityLimits",
+    "ViabilityRegion",
     "ViabilityResult",
     "max_recoverable_rate",
+    "parse_grid",
     "passive_limit",
     "rigid_pendulum",
     "robot_config_hash",
     "simulate",
+    "viability_region",
 ]

@@ -206,7 +206,5 @@ def passive_limit(robot: Robot, axis: str, psi: float, *, psi_dot_impact_limit: 
         raise ConfigError(f"psi_dot_impact_limit must be a finite number >= 0, got {psi_dot_impact_limit!r}")
     soft2 = lim**2 - 2.0 * (V - pend.potential_0) / pend.inertia
     if soft2 < 0.0 or (top < 0.0 and -math.sqrt(soft2) >= top):
-        raise ConfigError(
-            f"psi = {psi} rad: the passive robot cannot touch down at |psi_dot| <= {lim} rad/s"
-        )
+        raise ConfigError(f"psi = {psi} rad: the passive robot cannot touch down at |psi_dot| <= {lim} rad/s")
     return min(top, math.sqrt(soft2))

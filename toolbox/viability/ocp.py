@@ -43,7 +43,16 @@ from toolbox.viability.limits import ViabilityLimits, passive_limit, rigid_pendu
 MODELS: tuple[str, ...] = ("exact", "linear")
 """Tilt models of the problem: 'exact' (rotation (3)) or 'linear' (relation (7))."""
 
-STATE_NAMES: tuple[str, ...] = ("psi", "psi_dot", "b_pos", "b_vel", "b_acc", "offset", "offset_vel", "offset_acc")
+STATE_NAMES: tuple[str, ...] = (
+    "psi",
+    "psi_dot",
+    "b_pos",
+    "b_vel",
+    "b_acc",
+    "offset",
+    "offset_vel",
+    "offset_acc",
+)
 INPUT_NAMES: tuple[str, ...] = ("jerk_b", "jerk_offset")
 
 RK4_STEPS = 2
@@ -146,10 +155,7 @@ def dynamics(P: TwoMassParameters, d: float, model: str) -> ca.Function:
     x, u = ca.SX.sym("x", 8), ca.SX.sym("u", 2)
     psi, psi_dot, b, bd, bdd, k, kd, kdd = (x[i] for i in range(8))
     exact_dd, normal = tilt_dynamics_along_direction(P, d, b, bd, bdd, k, kd, kdd, psi, psi_dot)
-    if model == "exact":
-        psi_dd = exact_dd
-    else:
-        psi_dd = _psi_dd_linear(P, d, b, bdd, k, kdd, psi)
+    psi_dd = exact_dd if model == "exact" else _psi_dd_linear(P, d, b, bdd, k, kdd, psi)
     xdot = ca.vertcat(psi_dot, psi_dd, bd, bdd, u[0], kd, kdd, u[1])
     return ca.Function("viability_dynamics", [x, u], [xdot, normal])
 
@@ -171,7 +177,13 @@ def rk4(P: TwoMassParameters, d: float, model: str, steps: int) -> ca.Function:
 
 
 def simulate(
-    robot: Robot, axis: str, x0: np.ndarray, jerks: np.ndarray, h: float, *, model: str = "exact",
+    robot: Robot,
+    axis: str,
+    x0: np.ndarray,
+    jerks: np.ndarray,
+    h: float,
+    *,
+    model: str = "exact",
     steps: int = CERTIFY_STEPS,
 ) -> np.ndarray:
     """States (N + 1, 8) at the nodes from ``x0`` (8,) under piecewise-constant ``jerks`` (N, 2), each
@@ -192,8 +204,18 @@ def simulate(
 # --------------------------------------------------------------------------------------------------
 
 
-def _check_args(robot: Robot, axis: str, limits: ViabilityLimits, psi: float, model: str, intervals: int,
-                base_velocity: float, base_acceleration: float, offset: float, offset_vel: float) -> None:
+def _check_args(
+    robot: Robot,
+    axis: str,
+    limits: ViabilityLimits,
+    psi: float,
+    model: str,
+    intervals: int,
+    base_velocity: float,
+    base_acceleration: float,
+    offset: float,
+    offset_vel: float,
+) -> None:
     if axis not in AXIS_NAMES:
         raise ConfigError(f"axis must be one of {list(AXIS_NAMES)}, got {axis!r}")
     if model not in MODELS:
@@ -204,13 +226,18 @@ def _check_args(robot: Robot, axis: str, limits: ViabilityLimits, psi: float, mo
         raise ConfigError(f"intervals must be an integer in [10, 2000], got {intervals!r}")
     if not (math.isfinite(psi) and 0.0 <= psi < math.pi / 2):
         raise ConfigError(f"psi must be in [0, pi/2) rad, got {psi!r}")
-    for name, v in (("base_velocity", base_velocity), ("base_acceleration", base_acceleration),
-                    ("upper_body_offset", offset), ("upper_body_velocity", offset_vel)):
+    for name, v in (
+        ("base_velocity", base_velocity),
+        ("base_acceleration", base_acceleration),
+        ("upper_body_offset", offset),
+        ("upper_body_velocity", offset_vel),
+    ):
         if not math.isfinite(v):
             raise ConfigError(f"{name} must be finite, got {v!r}")
     if abs(base_velocity) > limits.base_velocity:
         raise ConfigError(
-            f"base_velocity must be within ±{limits.base_velocity} m/s (limits.base_velocity), got {base_velocity}"
+            f"base_velocity must be within ±{limits.base_velocity} m/s (limits.base_velocity), "
+            f"got {base_velocity}"
         )
     if abs(base_acceleration) > limits.base_acceleration:
         raise ConfigError(
@@ -222,8 +249,9 @@ def _check_args(robot: Robot, axis: str, limits: ViabilityLimits, psi: float, mo
         raise ConfigError(f"upper_body_offset must be in [{lo}, {hi}] m (limits.reach), got {offset}")
 
 
-def _initial_guess(robot: Robot, axis: str, x0: np.ndarray, N: int, model: str,
-                   h_bounds: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, float]:
+def _initial_guess(
+    robot: Robot, axis: str, x0: np.ndarray, N: int, model: str, h_bounds: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray, float]:
     """A passive (zero-jerk, base acceleration and upper-body motion zeroed) simulation until touchdown,
     started at 80 % of the passive limit (or at ψ̇ = 0 beyond the top); states (N+1, 8), jerks, h."""
     psi0 = float(x0[0])
@@ -276,10 +304,43 @@ _IPOPT_OPTIONS = {
     "ipopt.acceptable_tol": 1e-6,
     "ipopt.acceptable_iter": 10,
     "ipopt.max_iter": 3000,
-    "ipopt.mu_strategy": "adaptive",
     "print_time": False,
-    "expand": True,
 }
+
+U_SCALE = 100.0
+"""m/s³ per unit of the jerk decision variables."""
+H_SCALE = 0.01
+"""s per unit of the interval-length decision variable."""
+
+
+@dataclass(frozen=True)
+class _Problem:
+    solver: ca.Function
+    N: int
+    nx: int  # number of state variables 8 (N + 1)
+
+
+@lru_cache(maxsize=8)
+def _problem(P: TwoMassParameters, d: float, model: str, N: int) -> _Problem:
+    """The NLP for N intervals, built once per (parameters, axis distance, model, N).
+
+    Variables ``w = (X, U / U_SCALE, h / H_SCALE)`` (X node-major); the limits, the initial state and
+    the touchdown bound are variable bounds set per solve, so one build serves every solve.
+    Constraints ``g = (shooting gaps (8N), vertical contact force at nodes 0..N-1 (N))``.
+    """
+    F = rk4(P, d, model, RK4_STEPS)
+    f = dynamics(P, d, model)
+    nx = 8 * (N + 1)
+    w = ca.SX.sym("w", nx + 2 * N + 1)
+    X = ca.reshape(w[:nx], 8, N + 1)
+    U = U_SCALE * ca.reshape(w[nx : nx + 2 * N], 2, N)
+    h = H_SCALE * w[-1]
+    gaps = X[:, 1:] - F.map(N)(X[:, :-1], U, ca.repmat(h, 1, N))
+    normal = f.map(N)(X[:, :-1], U)[1]
+    g = ca.vertcat(ca.vec(gaps), ca.vec(normal))
+    J = -X[1, 0] + REGULARISATION * h * ca.sumsqr(U / JERK_SCALE)
+    solver = ca.nlpsol("viability", "ipopt", {"x": w, "f": J, "g": g}, dict(_IPOPT_OPTIONS))
+    return _Problem(solver, N, nx)
 
 
 def max_recoverable_rate(
@@ -295,8 +356,7 @@ def max_recoverable_rate(
     model: str = "exact",
     intervals: int = 150,
     warm_start: ViabilityResult | None = None,
-    min_interval: float = 0.004,
-    max_interval: float = 0.02,
+    touchdown_time_bounds: tuple[float, float] = (0.3, 3.0),
 ) -> ViabilityResult:
     """Largest ψ̇(0) from which the robot can touch down about ``axis`` within ``limits``.
 
@@ -311,46 +371,59 @@ def max_recoverable_rate(
         model: 'exact' (rotation (3)) or 'linear' (relation (7)).
         intervals: N, shooting intervals.
         warm_start: a previous result (e.g. the neighbouring grid point) used as initial guess.
-        min_interval, max_interval: bounds on the interval length h, s (T = N h).
+        touchdown_time_bounds: ``(min, max)`` of the free touchdown time T = N h, s. A result with T at the
+            upper bound is a lower bound of the limit (a longer recovery was not allowed).
 
     Returns:
         :class:`ViabilityResult`; a solver failure is ``status='failed'``, never an exception.
         Bad arguments raise :class:`~toolbox.exceptions.ConfigError`.
     """
     psi = float(psi)
-    _check_args(robot, axis, limits, psi, model, intervals, base_velocity, base_acceleration,
-                upper_body_offset, upper_body_velocity)
-    if not (0.0 < min_interval <= max_interval <= 1.0):
+    _check_args(
+        robot,
+        axis,
+        limits,
+        psi,
+        model,
+        intervals,
+        base_velocity,
+        base_acceleration,
+        upper_body_offset,
+        upper_body_velocity,
+    )
+    t_lo, t_hi = (float(v) for v in touchdown_time_bounds)
+    if not (0.0 < t_lo <= t_hi <= 60.0):
         raise ConfigError(
-            f"need 0 < min_interval <= max_interval <= 1 s, got {min_interval}, {max_interval}"
+            f"touchdown_time_bounds must satisfy 0 < min <= max <= 60 s, got {touchdown_time_bounds}"
         )
     N = intervals
+    min_interval, max_interval = t_lo / N, t_hi / N
     d = robot.axis(axis).d
     P = robot.params
-    x0 = np.array([psi, 0.0, 0.0, base_velocity, base_acceleration, upper_body_offset,
-                   upper_body_velocity, 0.0])
-    F = rk4(P, d, model, RK4_STEPS).map(N)
+    x0 = np.array(
+        [psi, 0.0, 0.0, base_velocity, base_acceleration, upper_body_offset, upper_body_velocity, 0.0]
+    )
+    prob = _problem(P, d, model, N)
     f = dynamics(P, d, model)
-
-    opti = ca.Opti()
-    X = opti.variable(8, N + 1)
-    U = opti.variable(2, N)
-    h = opti.variable()
-    opti.minimize(-X[1, 0] + REGULARISATION * h * ca.sumsqr(U / JERK_SCALE))
-    opti.subject_to(X[:, 1:] == F(X[:, :-1], U, ca.repmat(h, 1, N)))
-    opti.subject_to(X[0, 0] == psi)
-    opti.subject_to(X[2:, 0] == x0[2:])
-    opti.subject_to(opti.bounded(min_interval, h, max_interval))
-    opti.subject_to(opti.bounded(0.0, X[0, 1:N], math.pi / 2))
-    opti.subject_to(X[0, N] == 0.0)
-    opti.subject_to(X[1, N] >= -limits.psi_dot_impact_limit)
-    opti.subject_to(opti.bounded(-limits.base_velocity, X[3, 1:], limits.base_velocity))
-    opti.subject_to(opti.bounded(-limits.base_acceleration, X[4, 1:], limits.base_acceleration))
-    opti.subject_to(opti.bounded(limits.reach[0], X[5, 1:], limits.reach[1]))
+    nx = prob.nx
+    inf = np.inf
+    lbx = np.full(nx + 2 * N + 1, -inf)
+    ubx = np.full(nx + 2 * N + 1, inf)
+    Xl, Xu = lbx[:nx].reshape(N + 1, 8), ubx[:nx].reshape(N + 1, 8)  # views
+    Xl[0], Xu[0] = x0, x0
+    Xl[0, 1], Xu[0, 1] = -inf, inf  # ψ̇(0): free, maximised
+    Xl[1:N, 0], Xu[1:N, 0] = 0.0, math.pi / 2
+    Xl[N, 0] = Xu[N, 0] = 0.0
+    Xl[N, 1] = -limits.psi_dot_impact_limit
+    Xl[1:, 3], Xu[1:, 3] = -limits.base_velocity, limits.base_velocity
+    Xl[1:, 4], Xu[1:, 4] = -limits.base_acceleration, limits.base_acceleration
+    Xl[1:, 5], Xu[1:, 5] = limits.reach
     if limits.base_jerk is not None:
-        opti.subject_to(opti.bounded(-limits.base_jerk, U[0, :], limits.base_jerk))
-    normal = f.map(N)(X[:, :-1], U)[1]  # vertical contact force at the nodes 0..N-1, N
-    opti.subject_to(normal >= 0.0)
+        jb = limits.base_jerk / U_SCALE
+        lbx[nx : nx + 2 * N : 2], ubx[nx : nx + 2 * N : 2] = -jb, jb
+    lbx[-1], ubx[-1] = min_interval / H_SCALE, max_interval / H_SCALE
+    lbg = np.zeros(9 * N)
+    ubg = np.r_[np.zeros(8 * N), np.full(N, inf)]
 
     h_bounds = (min_interval, max_interval)
     if warm_start is not None and warm_start.trajectory:
@@ -359,25 +432,19 @@ def max_recoverable_rate(
         Xg[0, 1] = warm_start.psi_dot_max
     else:
         Xg, Ug, hg = _initial_guess(robot, axis, x0, N, model, h_bounds)
-    opti.set_initial(X, Xg.T)
-    opti.set_initial(U, Ug.T)
-    opti.set_initial(h, float(np.clip(hg, min_interval, max_interval)))
-    opti.solver("ipopt", dict(_IPOPT_OPTIONS))
+    w0 = np.r_[Xg.ravel(), (Ug / U_SCALE).ravel(), np.clip(hg, min_interval, max_interval) / H_SCALE]
+    w0 = np.clip(w0, lbx, ubx)
 
     t0 = time.perf_counter()
-    try:
-        sol = opti.solve_limited()
-        stats = opti.stats()
-        get = sol.value
-    except RuntimeError:
-        stats = opti.stats()
-        get = opti.debug.value
+    sol = prob.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     solve_time = time.perf_counter() - t0
+    stats = prob.solver.stats()
     ipopt_status = str(stats.get("return_status", "unknown"))
     iterations = int(stats.get("iter_count", 0))
-    Xs = np.asarray(get(X), float).reshape(8, N + 1).T
-    Us = np.asarray(get(U), float).reshape(2, N).T
-    hs = float(get(h))
+    wopt = np.asarray(sol["x"], float).ravel()
+    Xs = wopt[:nx].reshape(N + 1, 8)
+    Us = U_SCALE * wopt[nx : nx + 2 * N].reshape(N, 2)
+    hs = H_SCALE * float(wopt[-1])
     if ipopt_status == "Solve_Succeeded":
         status = "optimal"
     elif ipopt_status == "Solved_To_Acceptable_Level":
