@@ -4,7 +4,8 @@ Subcommands:
 
 * ``toolbox plan``: one MPC solve, inspectable (``--json`` for a machine-readable plan);
 * ``toolbox run SCENARIO``: a closed-loop scenario; summary, log and plots to ``reports/<name>/``;
-* ``toolbox validate FILE``: check a scenario (and the configs it names) or a config file.
+* ``toolbox validate FILE``: check a scenario (and the configs it names) or a config file;
+* ``toolbox viability``: the largest recoverable tilt rate (the physical limit), at one ψ or over a grid.
 
 Every user error (bad config, malformed state, unknown mode, sampling period near T_crit) prints one
 line ``toolbox: error: …`` on stderr and exits with status 2; no traceback.
@@ -254,6 +255,99 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_viability(args: argparse.Namespace) -> int:
+    import math
+
+    from toolbox.model.config import load_controller, load_robot
+    from toolbox.model.robot import Robot
+    from toolbox.viability import (
+        ViabilityLimits,
+        max_recoverable_rate,
+        parse_grid,
+        passive_limit,
+        viability_region,
+    )
+
+    robot = Robot(load_robot(args.robot))
+    ctrl = load_controller(args.controller)
+    limits = ViabilityLimits.from_configs(robot, ctrl, args.axis)
+    if (args.psi is None) == (args.psi_grid is None):
+        raise ToolboxError("give exactly one of --psi X and --psi-grid START:STOP:N")
+    if args.psi is not None and not (math.isfinite(args.psi) and 0.0 <= args.psi < math.pi / 2):
+        raise ToolboxError(f"--psi must be in [0, pi/2) rad, got {args.psi}")
+    if args.out is not None and args.psi_grid is None:
+        raise ToolboxError("--out applies to --psi-grid only")
+    kw = dict(base_velocity=args.base_velocity, model=args.model, intervals=args.intervals)
+
+    def plant_line(res) -> str:
+        from toolbox.experiments.viability_check import certify_on_plant
+
+        cert = certify_on_plant(robot, args.axis, res)
+        above = certify_on_plant(robot, args.axis, res, psi_dot=res.psi_dot_max * 1.02)
+        return (
+            f"reduced plant replay: psi residual {cert.psi_residual:.2e} rad, touchdown "
+            f"{'yes' if cert.touched_down else 'NO'} at {cert.touchdown_rate:.3f} rad/s; "
+            f"same inputs from 1.02 psi_dot_max: {'falls' if not above.touched_down else 'touches down'}"
+        )
+
+    if args.psi is not None:
+        res = max_recoverable_rate(robot, args.axis, limits, args.psi, **kw)
+        out = res.to_dict(trajectory=False)
+        out["passive_limit"] = passive_limit(robot, args.axis, args.psi)
+        out["limits"] = limits.to_dict()
+        plant = plant_line(res) if args.certify_plant and res.ok else None
+        if args.json:
+            if plant is not None:
+                out["plant_certification"] = plant
+            json.dump(out, sys.stdout)
+            sys.stdout.write("\n")
+        else:
+            print(
+                f"axis {args.axis}, psi {args.psi:g} rad, base velocity {args.base_velocity:g} m/s, "
+                f"model {args.model}: largest recoverable psi_dot {res.psi_dot_max:.4f} rad/s "
+                f"(status {res.status}; passive limit {out['passive_limit']:.4f} rad/s)"
+            )
+            print(
+                f"  touchdown after {res.touchdown_time:.3f} s at {res.touchdown_rate:.3f} rad/s; "
+                f"certification residual {res.certification_residual:.2e} rad; "
+                f"{res.iterations} IPOPT iterations, {res.solve_time_s:.1f} s"
+            )
+            if plant is not None:
+                print("  " + plant)
+        return 0 if res.ok else 1
+
+    grid = parse_grid(args.psi_grid)
+
+    def progress(i, res) -> None:
+        if not args.json:
+            print(
+                f"  psi {res.psi:.4f} rad: psi_dot_max {res.psi_dot_max:.4f} rad/s, {res.status}, "
+                f"{res.solve_time_s:.1f} s",
+                flush=True,
+            )
+
+    import time
+
+    t0 = time.perf_counter()
+    region = viability_region(robot, args.axis, limits, grid, progress=progress, **kw)
+    wall = time.perf_counter() - t0
+    out_dir = Path(args.out) if args.out else Path("reports") / "viability"
+    from toolbox import atomic
+    from toolbox.reports.viability_plot import plot_region
+
+    region.to_json(out_dir / "viability.json")
+    atomic.write_bytes(out_dir / "viability.png", plot_region(region, robot))
+    if args.json:
+        json.dump(region.to_dict(), sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(
+            f"{len(grid)} points in {wall:.1f} s, {len(region.failed)} failed; wrote "
+            f"{out_dir / 'viability.json'}, {out_dir / 'viability.png'}"
+        )
+    return 0 if not region.failed else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="toolbox", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -334,6 +428,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, help="with --verify: parallel compile jobs (default: CPU count)")
     p.add_argument("--no-example", action="store_true", help="do not record the example data (~3 s)")
     p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("viability", help="largest recoverable tilt rate (optimal control on the exact model)")
+    p.add_argument("--robot", required=True, help="robot config (YAML), e.g. configs/robots/pepper.yaml")
+    p.add_argument(
+        "--controller",
+        required=True,
+        help="controller config (YAML): its supervisor.psi_dot_impact_limit bounds the touchdown",
+    )
+    p.add_argument("--axis", choices=["front", "left", "right"], default="front", help="tilt axis")
+    p.add_argument("--psi", type=float, help="initial tilt, rad")
+    p.add_argument("--psi-grid", metavar="START:STOP:N", help="grid of initial tilts, rad (N points)")
+    p.add_argument(
+        "--base-velocity", type=float, default=0.0, help="initial base velocity along the tilt direction, m/s"
+    )
+    p.add_argument("--model", choices=["exact", "linear"], default="exact", help="tilt model (default exact)")
+    p.add_argument("--intervals", type=int, default=150, help="shooting intervals N (default 150)")
+    p.add_argument("--out", help="with --psi-grid: output folder (default reports/viability/)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.add_argument(
+        "--certify-plant",
+        action="store_true",
+        help="with --psi: also replay the optimum open loop on the reduced plant (and from 2%% above it)",
+    )
+    p.set_defaults(func=cmd_viability)
     return parser
 
 

@@ -9,8 +9,8 @@ both point masses, heights changing with ψ) or from the linear relation (7)
 integrators. Direct multiple shooting with RK4 (2 sub-steps per interval).
 
 * fixed ψ(0) and base / upper-body state at t = 0; ψ̇(0) free and **maximised**;
-* path, at the nodes: ``0 ≤ ψ ≤ π/2``, ``|b̄̇| ≤ v``, ``|b̄̈| ≤ a``, ``|b̄⃛| ≤ j`` (if bounded),
-  ``reach_min ≤ k ≤ reach_max``, vertical contact force ≥ 0;
+* path, at the nodes: ``0 ≤ ψ ≤ π/2``, ``|b̄̇| ≤ v`` (also at mid-interval), ``|b̄̈| ≤ a``,
+  ``|b̄⃛| ≤ j`` (if bounded), ``reach_min ≤ k ≤ reach_max``, vertical contact force ≥ 0;
 * touchdown: ``ψ(T) = 0``, ``ψ̇(T) ≥ −ψ̇_lim``;
 * ``h ∈ [min_interval, max_interval]``;
 * objective ``−ψ̇(0) + 1e-7 Σ h ((b̄⃛/50)² + (k⃛/50)²)`` (the tiny term keeps the Hessian regular).
@@ -326,7 +326,8 @@ def _problem(P: TwoMassParameters, d: float, model: str, N: int) -> _Problem:
 
     Variables ``w = (X, U / U_SCALE, h / H_SCALE)`` (X node-major); the limits, the initial state and
     the touchdown bound are variable bounds set per solve, so one build serves every solve.
-    Constraints ``g = (shooting gaps (8N), vertical contact force at nodes 0..N-1 (N))``.
+    Constraints ``g = (shooting gaps (8N), vertical contact force at nodes 0..N-1 (N), base velocity at
+    mid-interval (N))``.
     """
     F = rk4(P, d, model, RK4_STEPS)
     f = dynamics(P, d, model)
@@ -336,8 +337,12 @@ def _problem(P: TwoMassParameters, d: float, model: str, N: int) -> _Problem:
     U = U_SCALE * ca.reshape(w[nx : nx + 2 * N], 2, N)
     h = H_SCALE * w[-1]
     gaps = X[:, 1:] - F.map(N)(X[:, :-1], U, ca.repmat(h, 1, N))
-    normal = f.map(N)(X[:, :-1], U)[1]
-    g = ca.vertcat(ca.vec(gaps), ca.vec(normal))
+    normal = f.map(N)(X[:, :-1], U)[1]  # vertical contact force at the nodes 0..N-1, N
+    # base velocity at mid-interval (exact under constant jerk): between the nodes the velocity is
+    # quadratic and an acceleration alternating ±a at the velocity limit would exceed it there
+    half = h / 2
+    v_mid = X[3, :-1] + X[4, :-1] * half + U[0, :] * half**2 / 2
+    g = ca.vertcat(ca.vec(gaps), ca.vec(normal), ca.vec(v_mid))
     J = -X[1, 0] + REGULARISATION * h * ca.sumsqr(U / JERK_SCALE)
     solver = ca.nlpsol("viability", "ipopt", {"x": w, "f": J, "g": g}, dict(_IPOPT_OPTIONS))
     return _Problem(solver, N, nx)
@@ -422,8 +427,9 @@ def max_recoverable_rate(
         jb = limits.base_jerk / U_SCALE
         lbx[nx : nx + 2 * N : 2], ubx[nx : nx + 2 * N : 2] = -jb, jb
     lbx[-1], ubx[-1] = min_interval / H_SCALE, max_interval / H_SCALE
-    lbg = np.zeros(9 * N)
-    ubg = np.r_[np.zeros(8 * N), np.full(N, inf)]
+    vmax = limits.base_velocity
+    lbg = np.r_[np.zeros(9 * N), np.full(N, -vmax)]
+    ubg = np.r_[np.zeros(8 * N), np.full(N, inf), np.full(N, vmax)]
 
     h_bounds = (min_interval, max_interval)
     if warm_start is not None and warm_start.trajectory:
