@@ -39,9 +39,10 @@ class ViabilityLimits:
         reach: ``(min, max)`` of the upper-body bar offset ``c̄ − b̄`` along the tilt direction, m
             (``min ≤ 0 ≤ max``).
         psi_dot_impact_limit: touchdown bound ``ψ̇(T) ≥ −psi_dot_impact_limit``, rad/s.
-
-    The upper body's offset has no velocity, acceleration or jerk bound (the robot config has none):
-    its motion is limited by the reach box only.
+        upper_body_jerk: bound on |k⃛| of the offset ``k = c̄ − b̄``, m/s³; ``None`` (the default, and
+            what :meth:`from_configs` gives: the robot config has no upper-body rate limits) for no
+            bound. Unbounded, the upper body may move as fast as the discretisation lets it, and the
+            limit grows with the number of intervals N (see the README's measured sensitivity).
     """
 
     base_velocity: float
@@ -49,6 +50,7 @@ class ViabilityLimits:
     base_jerk: float | None
     reach: tuple[float, float]
     psi_dot_impact_limit: float
+    upper_body_jerk: float | None = None
 
     def __post_init__(self) -> None:
         _finite("base_velocity", self.base_velocity, lo=0.0)
@@ -56,6 +58,8 @@ class ViabilityLimits:
         if self.base_jerk is not None:
             _finite("base_jerk", self.base_jerk, lo=0.0)
         _finite("psi_dot_impact_limit", self.psi_dot_impact_limit, lo=0.0)
+        if self.upper_body_jerk is not None:
+            _finite("upper_body_jerk", self.upper_body_jerk, lo=0.0)
         if len(self.reach) != 2:
             raise ConfigError(f"ViabilityLimits.reach must be (min, max), got {self.reach!r}")
         lo, hi = (_finite("reach", r) for r in self.reach)
@@ -98,7 +102,7 @@ class ViabilityLimits:
     def from_dict(cls, data: dict[str, Any]) -> ViabilityLimits:
         """Inverse of :meth:`to_dict`; :class:`ConfigError` on missing or unknown keys."""
         keys = {"base_velocity", "base_acceleration", "base_jerk", "reach", "psi_dot_impact_limit"}
-        if not isinstance(data, dict) or set(data) != keys:
+        if not isinstance(data, dict) or not keys <= set(data) <= keys | {"upper_body_jerk"}:
             got = sorted(data) if isinstance(data, dict) else type(data).__name__
             raise ConfigError(f"limits must have exactly the keys {sorted(keys)}, got {got}")
         return cls(
@@ -107,6 +111,7 @@ class ViabilityLimits:
             base_jerk=data["base_jerk"],
             reach=tuple(data["reach"]),
             psi_dot_impact_limit=data["psi_dot_impact_limit"],
+            upper_body_jerk=data.get("upper_body_jerk"),
         )
 
 
@@ -197,8 +202,8 @@ def passive_limit(robot: Robot, axis: str, psi: float, *, psi_dot_impact_limit: 
         raise ConfigError(f"psi must be in [0, pi/2) rad, got {psi!r}")
     pend = rigid_pendulum(robot, axis)
     V = pend.potential(psi)
-    gap = 2.0 * (pend.potential_top - V) / pend.inertia
-    top = math.copysign(math.sqrt(abs(gap)), gap)
+    gap = math.sqrt(max(2.0 * (pend.potential_top - V) / pend.inertia, 0.0))
+    top = gap if psi < pend.top_angle else -gap
     if psi_dot_impact_limit is None:
         return top
     lim = float(psi_dot_impact_limit)

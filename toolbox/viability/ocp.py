@@ -10,7 +10,7 @@ integrators. Direct multiple shooting with RK4 (2 sub-steps per interval).
 
 * fixed ψ(0) and base / upper-body state at t = 0; ψ̇(0) free and **maximised**;
 * path, at the nodes: ``0 ≤ ψ ≤ π/2``, ``|b̄̇| ≤ v`` (also at mid-interval), ``|b̄̈| ≤ a``,
-  ``|b̄⃛| ≤ j`` (if bounded), ``reach_min ≤ k ≤ reach_max``, vertical contact force ≥ 0;
+  ``|b̄⃛| ≤ j``, ``|k⃛| ≤ j_k`` (if bounded), ``reach_min ≤ k ≤ reach_max``, vertical contact force ≥ 0;
 * touchdown: ``ψ(T) = 0``, ``ψ̇(T) ≥ −ψ̇_lim``;
 * ``h ∈ [min_interval, max_interval]``;
 * objective ``−ψ̇(0) + 1e-7 Σ h ((b̄⃛/50)² + (k⃛/50)²)`` (the tiny term keeps the Hessian regular).
@@ -426,6 +426,9 @@ def max_recoverable_rate(
     if limits.base_jerk is not None:
         jb = limits.base_jerk / U_SCALE
         lbx[nx : nx + 2 * N : 2], ubx[nx : nx + 2 * N : 2] = -jb, jb
+    if limits.upper_body_jerk is not None:
+        jk = limits.upper_body_jerk / U_SCALE
+        lbx[nx + 1 : nx + 2 * N : 2], ubx[nx + 1 : nx + 2 * N : 2] = -jk, jk
     lbx[-1], ubx[-1] = min_interval / H_SCALE, max_interval / H_SCALE
     vmax = limits.base_velocity
     lbg = np.r_[np.zeros(9 * N), np.full(N, -vmax)]
