@@ -30,6 +30,10 @@ ROOT = Path(__file__).resolve().parents[1]
 ROBOT = ROOT / "configs/robots/pepper.yaml"
 CTRL = ROOT / "configs/controllers/paper.yaml"
 N_FAST = 40
+FAST = {
+    "intervals": N_FAST,
+    "touchdown_time_bounds": (0.3, 1.2),
+}  # h ≤ 30 ms: RK4 with 2 sub-steps stays accurate
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +48,7 @@ def limits(robot) -> ViabilityLimits:
 
 @pytest.fixture(scope="module")
 def optimum(robot, limits):
-    return max_recoverable_rate(robot, "front", limits, 0.035, intervals=N_FAST)
+    return max_recoverable_rate(robot, "front", limits, 0.035, **FAST)
 
 
 def _passive_comes_back(robot: Robot, axis: str, psi: float, psi_dot: float) -> bool:
@@ -133,8 +137,8 @@ def test_tiny_actuation_approaches_the_passive_limit(robot):
 def test_more_acceleration_or_velocity_recovers_more(robot, limits, optimum):
     weaker = dataclasses.replace(limits, base_acceleration=2.0)
     slower = dataclasses.replace(limits, base_velocity=1.0)
-    r_weak = max_recoverable_rate(robot, "front", weaker, 0.035, intervals=N_FAST, warm_start=optimum)
-    r_slow = max_recoverable_rate(robot, "front", slower, 0.035, intervals=N_FAST, warm_start=optimum)
+    r_weak = max_recoverable_rate(robot, "front", weaker, 0.035, warm_start=optimum, **FAST)
+    r_slow = max_recoverable_rate(robot, "front", slower, 0.035, warm_start=optimum, **FAST)
     assert r_weak.ok and r_slow.ok
     assert r_weak.psi_dot_max < optimum.psi_dot_max - 0.05
     assert r_slow.psi_dot_max < optimum.psi_dot_max - 0.05
@@ -208,7 +212,7 @@ def test_reference_values_of_the_notes(robot, limits, psi, expected):
 
 @pytest.mark.slow
 def test_linear_model_is_optimistic(robot, limits, optimum):
-    lin = max_recoverable_rate(robot, "front", limits, 0.035, intervals=N_FAST, model="linear")
+    lin = max_recoverable_rate(robot, "front", limits, 0.035, model="linear", **FAST)
     assert lin.ok and lin.psi_dot_max > optimum.psi_dot_max
 
 

@@ -270,7 +270,9 @@ def cmd_viability(args: argparse.Namespace) -> int:
 
     robot = Robot(load_robot(args.robot))
     ctrl = load_controller(args.controller)
-    limits = ViabilityLimits.from_configs(robot, ctrl, args.axis)
+    if not (math.isfinite(args.upper_body_jerk) and args.upper_body_jerk > 0.0):
+        raise ToolboxError(f"--upper-body-jerk must be a finite number > 0 m/s^3, got {args.upper_body_jerk}")
+    limits = ViabilityLimits.from_configs(robot, ctrl, args.axis, upper_body_jerk=args.upper_body_jerk)
     if (args.psi is None) == (args.psi_grid is None):
         raise ToolboxError("give exactly one of --psi X and --psi-grid START:STOP:N")
     if args.psi is not None and not (math.isfinite(args.psi) and 0.0 <= args.psi < math.pi / 2):
@@ -282,12 +284,17 @@ def cmd_viability(args: argparse.Namespace) -> int:
     def plant_line(res) -> str:
         from toolbox.experiments.viability_check import certify_on_plant
 
-        cert = certify_on_plant(robot, args.axis, res)
-        above = certify_on_plant(robot, args.axis, res, psi_dot=res.psi_dot_max * 1.02)
-        return (
-            f"reduced plant replay: psi residual {cert.psi_residual:.2e} rad, touchdown "
-            f"{'yes' if cert.touched_down else 'NO'} at {cert.touchdown_rate:.3f} rad/s; "
-            f"same inputs from 1.02 psi_dot_max: {'falls' if not above.touched_down else 'touches down'}"
+        def outcome(scale: float) -> str:
+            c = certify_on_plant(robot, args.axis, res, psi_dot=res.psi_dot_max * scale)
+            if not c.touched_down:
+                return f"{scale:g} x: no touchdown"
+            return (
+                f"{scale:g} x: touchdown at {c.touchdown_rate:.3f} rad/s "
+                f"(psi residual {c.psi_residual:.2e} rad)"
+            )
+
+        return "reduced plant, open-loop replay from psi_dot_max " + "; ".join(
+            outcome(s) for s in (0.98, 1.0, 1.02)
         )
 
     if args.psi is not None:
@@ -444,6 +451,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--model", choices=["exact", "linear"], default="exact", help="tilt model (default exact)")
     p.add_argument("--intervals", type=int, default=150, help="shooting intervals N (default 150)")
+    p.add_argument(
+        "--upper-body-jerk",
+        type=float,
+        default=50.0,
+        help="bound on the upper-body offset's jerk, m/s^3 (default 50; the robot config has none)",
+    )
     p.add_argument("--out", help="with --psi-grid: output folder (default reports/viability/)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument(

@@ -8,11 +8,18 @@ Stage between :mod:`toolbox.mpc` and :mod:`toolbox.control`; imports only :mod:`
 * :func:`viability_region`: ψ̇_max(ψ) over a grid, :class:`ViabilityRegion` with JSON persistence.
 """
 
-from toolbox.viability.limits import ViabilityLimits, passive_limit, rigid_pendulum, robot_config_hash
+from toolbox.viability.limits import (
+    DEFAULT_UPPER_BODY_JERK,
+    ViabilityLimits,
+    passive_limit,
+    rigid_pendulum,
+    robot_config_hash,
+)
 from toolbox.viability.ocp import ViabilityResult, max_recoverable_rate, simulate
 from toolbox.viability.region import ViabilityRegion, parse_grid, viability_region
 
 __all__ = [
+    "DEFAULT_UPPER_BODY_JERK",
     "ViabilityLimits",
     "ViabilityRegion",
     "ViabilityResult",

@@ -19,6 +19,10 @@ from toolbox.model.config import AXIS_NAMES, ControllerConfig, RobotConfig
 from toolbox.model.equations import TwoMassParameters, tilt_rotation
 from toolbox.model.robot import Robot
 
+DEFAULT_UPPER_BODY_JERK = 50.0
+"""m/s³: bound on the upper-body offset's jerk used by :meth:`ViabilityLimits.from_configs` (the robot
+config has none; the value of the independent reference computation)."""
+
 
 def _finite(name: str, value: float, *, lo: float | None = None) -> float:
     v = float(value)
@@ -39,10 +43,9 @@ class ViabilityLimits:
         reach: ``(min, max)`` of the upper-body bar offset ``c̄ − b̄`` along the tilt direction, m
             (``min ≤ 0 ≤ max``).
         psi_dot_impact_limit: touchdown bound ``ψ̇(T) ≥ −psi_dot_impact_limit``, rad/s.
-        upper_body_jerk: bound on |k⃛| of the offset ``k = c̄ − b̄``, m/s³; ``None`` (the default, and
-            what :meth:`from_configs` gives: the robot config has no upper-body rate limits) for no
-            bound. Unbounded, the upper body may move as fast as the discretisation lets it, and the
-            limit grows with the number of intervals N (see the README's measured sensitivity).
+        upper_body_jerk: bound on |k⃛| of the offset ``k = c̄ − b̄``, m/s³; ``None`` for no bound.
+            Unbounded, the upper body may move as fast as the discretisation lets it: the limit then
+            depends on the number of intervals N and the optimum may fail certification.
     """
 
     base_velocity: float
@@ -69,7 +72,12 @@ class ViabilityLimits:
 
     @classmethod
     def from_configs(
-        cls, robot: RobotConfig | Robot, controller: ControllerConfig, axis: str = "front"
+        cls,
+        robot: RobotConfig | Robot,
+        controller: ControllerConfig,
+        axis: str = "front",
+        *,
+        upper_body_jerk: float | None = DEFAULT_UPPER_BODY_JERK,
     ) -> ViabilityLimits:
         """The physical limits of ``robot`` about ``axis``, and the controller's touchdown bound.
 
@@ -78,7 +86,10 @@ class ViabilityLimits:
         of ``axis``, symmetric (:meth:`~toolbox.model.robot.Robot.reach_along`). The controller's
         ``tilt.upper_body_reach_toward_tilt`` is deliberately *not* used: it restricts what the tilt
         MPC may plan, not what the robot can do, and the viability limit is the yardstick controllers
-        are measured against. Touchdown: ``supervisor.psi_dot_impact_limit``.
+        are measured against. Touchdown: ``supervisor.psi_dot_impact_limit``. Upper-body jerk: the robot
+        config has no upper-body rate limit; ``upper_body_jerk`` (m/s³, default
+        :data:`DEFAULT_UPPER_BODY_JERK`) bounds it, because without a bound the problem is ill-posed
+        (the optimum swings the upper body within one interval and fails certification).
         """
         rob = robot if isinstance(robot, Robot) else Robot(robot)
         geom = _axis(rob, axis)
@@ -90,6 +101,7 @@ class ViabilityLimits:
             base_jerk=lim.base_jerk,
             reach=(-k, k),
             psi_dot_impact_limit=controller.supervisor.psi_dot_impact_limit,
+            upper_body_jerk=upper_body_jerk,
         )
 
     def to_dict(self) -> dict[str, Any]:

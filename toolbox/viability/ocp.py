@@ -8,7 +8,8 @@ both point masses, heights changing with ψ) or from the linear relation (7)
 (:func:`~toolbox.model.equations.tilt_relation_residual`, ``model='linear'``); the rest is a chain of
 integrators. Direct multiple shooting with RK4 (2 sub-steps per interval).
 
-* fixed ψ(0) and base / upper-body state at t = 0; ψ̇(0) free and **maximised**;
+* fixed ψ(0) and base / upper-body state at t = 0 (the base acceleration is free at t = 0 when the base
+  jerk is unbounded: it can jump); ψ̇(0) free and **maximised**;
 * path, at the nodes: ``0 ≤ ψ ≤ π/2``, ``|b̄̇| ≤ v`` (also at mid-interval), ``|b̄̈| ≤ a``,
   ``|b̄⃛| ≤ j``, ``|k⃛| ≤ j_k`` (if bounded), ``reach_min ≤ k ≤ reach_max``, vertical contact force ≥ 0;
 * touchdown: ``ψ(T) = 0``, ``ψ̇(T) ≥ −ψ̇_lim``;
@@ -417,6 +418,10 @@ def max_recoverable_rate(
     Xl, Xu = lbx[:nx].reshape(N + 1, 8), ubx[:nx].reshape(N + 1, 8)  # views
     Xl[0], Xu[0] = x0, x0
     Xl[0, 1], Xu[0, 1] = -inf, inf  # ψ̇(0): free, maximised
+    # with an unbounded base jerk the base acceleration can jump at t = 0: it is free there (within its
+    # bound), otherwise the first interval would be spent ramping it and the limit would converge as O(h)
+    if limits.base_jerk is None:
+        Xl[0, 4], Xu[0, 4] = -limits.base_acceleration, limits.base_acceleration
     Xl[1:N, 0], Xu[1:N, 0] = 0.0, math.pi / 2
     Xl[N, 0] = Xu[N, 0] = 0.0
     Xl[N, 1] = -limits.psi_dot_impact_limit
