@@ -13,7 +13,8 @@ integrators. Direct multiple shooting with RK4 (2 sub-steps per interval).
 * path, at the nodes: ``0 ≤ ψ ≤ π/2``, ``|b̄̇| ≤ v`` (also at mid-interval), ``|b̄̈| ≤ a``,
   ``|b̄⃛| ≤ j``, ``|k⃛| ≤ j_k`` (if bounded), ``reach_min ≤ k ≤ reach_max``, vertical contact force ≥ 0;
 * touchdown: ``ψ(T) = 0``, ``ψ̇(T) ≥ −ψ̇_lim``;
-* ``h ∈ [min_interval, max_interval]``;
+* ``T = N h`` within ``touchdown_time_bounds`` (default [0.3, 3] s; keep ``T_max / N`` ≲ 0.02 s so that
+  RK4 with 2 sub-steps stays accurate — the certification marks coarser optima 'failed');
 * objective ``−ψ̇(0) + 1e-7 Σ h ((b̄⃛/50)² + (k⃛/50)²)`` (the tiny term keeps the Hessian regular).
 
 Each optimum is *certified*: its inputs are re-simulated from its initial state by RK4 with 40 sub-steps
