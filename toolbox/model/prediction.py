@@ -85,6 +85,14 @@ def check_sampling_period(P: TwoMassParameters, T: float, field: str = "sampling
         )
 
 
+TILT_CONDITION_LIMIT = 3e7
+"""Largest condition number of the tilt matrix of (16) accepted whatever ``solver.max_condition_number``
+says. Its inverse grows like e^{ωT} per sample (ω ≈ 3.9 s⁻¹), and the condensed tilt QP carries that
+growth into its linear term (4e12 at N = 40, T = 0.1 s, for an optimal objective of 42): measured on a
+falling state (``tests/test_conditioning.py``), DAQP and clarabel agree on the plan to 1e-5 rad up to
+1.1e7 (N = 16, T = 0.2 s) and differ by 6e-2 rad at 4.5e8 (N = 40, T = 0.1 s)."""
+
+
 @dataclass(frozen=True)
 class TiltPrediction:
     """Tilt angle, rate and acceleration over the horizon as affine maps (19)–(21).
@@ -117,7 +125,7 @@ def tilt_prediction(
     """Build (16) from (7) and (12)–(14) and solve it for the tilt jerks (19)–(21).
 
     Raises :class:`ModelError` for T within 5 % of T_crit (18) or for a condition number of (16)
-    above ``max_condition_number``.
+    above ``max_condition_number`` or above :data:`TILT_CONDITION_LIMIT`.
     """
     check_sampling_period(P, T)
     co = tilt_relation_coefficients(P, d)
@@ -131,6 +139,12 @@ def tilt_prediction(
             f"horizon = {N}, sampling_period = {T} s make the tilt matrix of (16) ill-conditioned "
             f"(condition number {cond:.2e} > solver.max_condition_number = {max_condition_number:.1e}); "
             "shorten the horizon N·T"
+        )
+    if cond > TILT_CONDITION_LIMIT:
+        raise ModelError(
+            f"horizon = {N}, sampling_period = {T} s make the tilt matrix of (16) ill-conditioned "
+            f"(condition number {cond:.2e} > {TILT_CONDITION_LIMIT:.0e}, the limit of double precision for "
+            "the tilt QP: beyond it two QP solvers no longer agree on the plan); shorten the horizon N·T"
         )
     Minv = np.linalg.solve(M, np.eye(N))
     # right side of (16) as maps from the jerks and initial states of b and c

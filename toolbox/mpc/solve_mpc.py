@@ -53,13 +53,22 @@ def definition(robot: Robot, ctrl: ControllerConfig, mode: str, axis: str | None
 class Mpc:
     """An MPC of one mode (and axis) with its backend and fallbacks; build with :func:`build_mpc`."""
 
-    def __init__(self, robot: Robot, ctrl: ControllerConfig, mode: str, axis: str | None, backend: str):
+    def __init__(
+        self,
+        robot: Robot,
+        ctrl: ControllerConfig,
+        mode: str,
+        axis: str | None,
+        backend: str,
+        precondition: bool = True,
+    ):
         self.robot, self.ctrl = robot, ctrl
         self.mode, self.axis = mode, axis if mode != "no_tilt" else None
         d = definition(robot, ctrl, mode, axis)
         self.backend_name = backend
         # DAQP re-factorises the Hessian at every call: give it the problem in Cholesky variables
-        pre = backend == "daqp"
+        # (condense keeps the general Hessian when the factorisation is not accurate)
+        pre = backend == "daqp" and precondition
         #: the condensed hard QP as the backend solves it (in z = R x when preconditioned)
         self.hard = condense(d, precondition=pre)
         self._hard = make_backend(self.hard, backend, ctrl)
@@ -135,10 +144,19 @@ def _unstack(traj: np.ndarray, slices: dict) -> dict[str, np.ndarray]:
 
 
 def build_mpc(
-    robot: Robot, ctrl: ControllerConfig, mode: str, axis: str | None = None, backend: str | None = None
+    robot: Robot,
+    ctrl: ControllerConfig,
+    mode: str,
+    axis: str | None = None,
+    backend: str | None = None,
+    precondition: bool = True,
 ) -> Mpc:
-    """Condense the MPC of ``mode`` (and ``axis``) once and bind the backend (default: the config's)."""
+    """Condense the MPC of ``mode`` (and ``axis``) once and bind the backend (default: the config's).
+
+    ``precondition=False`` gives DAQP the general Hessian instead of the identity-Hessian form (the
+    path :func:`~toolbox.qp.definition.condense` also takes when the Cholesky factorisation fails).
+    """
     backend = backend or ctrl.solver.backend
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
-    return Mpc(robot, ctrl, mode, axis, backend)
+    return Mpc(robot, ctrl, mode, axis, backend, precondition)

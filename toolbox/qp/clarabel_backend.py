@@ -27,10 +27,9 @@ class ClarabelBackend:
 
     name = "clarabel"
 
-    _polish_steps = 100
-    """Most active-set corrections of one polish (one row added or rows dropped per step; the loop stops
-    at the first verified point). The tilt QP with the reach bound at 0 towards the tilt (``tilt.
-    upper_body_reach_toward_tilt``) needed 31–40 on one of 200 random states; 10 used to be enough."""
+    _polish_steps = 200
+    """Most active-set steps of one polish (a row added or dropped per step; the loop stops at the first
+    verified point)."""
 
     def __init__(self, qp: CondensedQp, cfg: SolverConfig, polish: bool = True):
         self.qp = qp
@@ -84,7 +83,11 @@ class ClarabelBackend:
         s.presolve_enable = False
         s.input_sparse_dropzeros = False
         s.max_iter = min(cfg.max_iterations, 500)
-        s.tol_gap_abs = s.tol_gap_rel = 1e-10
+        s.tol_gap_abs = 1e-10
+        # relative gap: the condensed tilt objective is a large negative number (its constant, the
+        # unstable mode's growth over the horizon, is dropped) whose optimum differs from the true
+        # objective's (≈ 10) by 1e10–1e13; 1e-10 of it left plans off by 5e-2 rad at N·T = 3.2 s
+        s.tol_gap_rel = 1e-14
         s.tol_feas = 1e-10
         s.tol_ktratio = 1e-8
         self._settings = s
@@ -121,9 +124,10 @@ class ClarabelBackend:
         A_dense[np.array(sp.row()), np.array(sp.get_col())] = A_nz
         verified = False
         if self.polish and status != "PrimalInfeasible" and np.all(np.isfinite(x)):
-            x_pol, verified = self._polish(
-                x, np.array(sol.z), np.array(sol.s), q, A_dense, lba, uba, lbx, ubx
-            )
+            args = (x, np.array(sol.z), np.array(sol.s), q, A_dense, lba, uba, lbx, ubx)
+            x_pol, verified = self._polish(*args)
+            if not verified:
+                x_pol, verified = self._polish_swap(*args)
             if verified:
                 x = x_pol
         if status in ("Solved", "AlmostSolved") or verified:
@@ -141,7 +145,71 @@ class ClarabelBackend:
         return QpResult(x, traj, result, viol, int(sol.iterations))
 
     def _polish(self, x, z, s, q, A, lba, uba, lbx, ubx) -> tuple[np.ndarray, bool]:
-        """Exact solution on the active set identified by clarabel (kept only if it checks out).
+        """Exact solution by a primal active-set method started at clarabel's point (kept only if it
+        checks out).
+
+        The initial working set is the rows whose dual exceeds their slack (``z_i > s_i``: at an interior-
+        point solution one of the two tends to zero for every row, whatever the scaling), kept while
+        linearly independent. Each step solves the equality-constrained QP of the working set (KKT
+        system) and moves towards its solution as far as the other rows allow (ratio test): a blocking
+        row joins the set; at a full step the row with the most negative multiplier leaves it
+        (Nocedal & Wright, algorithm 16.3). At most :attr:`_polish_steps` steps. The result is kept only
+        if it is feasible with multipliers of the right sign (returned with True: a verified KKT point,
+        hence the exact optimum of this strictly convex QP); otherwise clarabel's own answer is returned
+        with False. (An earlier version only swapped rows without the ratio test and cycled on the tilt
+        QP at N·T ≥ 2.4 s, where clarabel's own answer was up to 25 % above the optimal objective.)
+        """
+        eq_rows, ub_rows, lb_rows, ubx_idx, lbx_idx = self._blocks
+        n = self.qp.n_x
+        eye = np.eye(n)
+        # every inequality as  sign · (row · x) ≤ sign · bound  ⇔  g_i(x) = S_i · x − e_i ≤ 0
+        rows = np.vstack([A[ub_rows], A[lb_rows], eye[ubx_idx], eye[lbx_idx]]).reshape(-1, n)
+        bounds = np.concatenate([uba[ub_rows], lba[lb_rows], ubx[ubx_idx], lbx[lbx_idx]])
+        signs = np.concatenate(
+            [np.ones(len(ub_rows)), -np.ones(len(lb_rows)), np.ones(len(ubx_idx)), -np.ones(len(lbx_idx))]
+        )
+        S_rows, e = rows * signs[:, None], bounds * signs
+        C_eq, d_eq = A[eq_rows], uba[eq_rows]
+        active = _independent_rows(C_eq, S_rows, z[self._n_eq :], s[self._n_eq :])
+        feas_tol = self.cfg.primal_tolerance * 10
+        xc = x.copy()
+        for _ in range(self._polish_steps):
+            C = np.vstack([C_eq, S_rows[active]])
+            m = C.shape[0]
+            K = np.block([[self.qp.H, C.T], [C, np.zeros((m, m))]])
+            try:
+                sol = np.linalg.solve(K, np.concatenate([-q, d_eq, e[active]]))
+            except np.linalg.LinAlgError:
+                return x, False
+            xt, lam = sol[:n], sol[n + len(eq_rows) :]
+            step = xt - xc
+            # ratio test on the rows outside the working set that the step moves towards their bound
+            Sp = S_rows @ step if len(e) else np.zeros(0)
+            room = e - S_rows @ xc if len(e) else np.zeros(0)
+            moving = ~active & (Sp > 1e-14 * (1.0 + np.abs(room)))
+            alpha, block = 1.0, -1
+            if moving.any():
+                ratios = np.maximum(room[moving], 0.0) / Sp[moving]
+                k = int(np.argmin(ratios))
+                if ratios[k] < 1.0:
+                    alpha, block = float(ratios[k]), int(np.where(moving)[0][k])
+            xc = xc + alpha * step
+            if block >= 0:
+                active[block] = True
+                continue
+            lam_tol = 1e-9 * max(1.0, float(np.abs(sol[n:]).max(initial=0.0)))
+            if lam.size and lam.min() < -lam_tol:
+                idx = np.where(active)[0]
+                active[idx[int(np.argmin(lam))]] = False  # one row at a time: the most negative
+                continue
+            if max_violation(xt, A, lba, uba, lbx, ubx) <= feas_tol:
+                return xt, True
+            return x, False
+        return x, False
+
+    def _polish_swap(self, x, z, s, q, A, lba, uba, lbx, ubx) -> tuple[np.ndarray, bool]:
+        """The polish of earlier versions, tried when :meth:`_polish` finds no verified point: exact
+        solution on the active set identified by clarabel, corrected by swaps (kept only if it checks out).
 
         The initial active set is the rows whose dual exceeds their slack (``z_i > s_i``: at an interior-
         point solution one of the two tends to zero for every row, whatever the scaling). At most
@@ -187,3 +255,25 @@ class ClarabelBackend:
                 return xp, True
             return x, False
         return x, False
+
+
+def _independent_rows(C_eq: np.ndarray, S_rows: np.ndarray, z: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """The initial active set of the polish: the inequality rows whose dual exceeds their slack
+    (``z_i > s_i``), taken in decreasing ``z_i / s_i`` and kept only while they are linearly independent
+    of the equality rows and of the rows kept before (an interior point stopped short of its tolerance
+    may flag more rows than there are variables, which makes the KKT matrix singular)."""
+    n = S_rows.shape[1]
+    active = np.zeros(len(z), dtype=bool)
+    candidates = np.where(z > s)[0]
+    order = candidates[np.argsort(-(z[candidates] / np.maximum(s[candidates], 1e-300)))]
+    basis = C_eq.copy()
+    rank = np.linalg.matrix_rank(basis) if basis.shape[0] else 0
+    for i in order:
+        if rank >= n:
+            break
+        trial = np.vstack([basis, S_rows[i]])
+        r = np.linalg.matrix_rank(trial)
+        if r > rank:
+            basis, rank = trial, r
+            active[i] = True
+    return active

@@ -15,11 +15,23 @@ the *soft* variant of the same problem (the first fallback of the solver layer):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import casadi as ca
 import numpy as np
 
+from toolbox.exceptions import ModelError
+
 INF = np.inf
+
+FACTORISATION_TOLERANCE = 1e-12
+"""Largest relative backward error ``max|RᵀR − H| / max|H|`` of the Cholesky factor for which the
+identity-Hessian form (:func:`_precondition`) is used; a successful Cholesky factorisation gives about
+1e-16 (measured: 8e-18 to 3e-16 over the tilt sweep of ``tests/test_conditioning.py``)."""
+
+HESSIAN_CONDITION_LIMIT = 1e16
+"""Largest condition number of a QP Hessian accepted by :func:`condense`: beyond ≈ 1/ε (ε = 2.2e-16)
+the Hessian is not positive definite in double precision and no factorisation of it is meaningful."""
 
 
 @dataclass
@@ -80,6 +92,10 @@ class CondensedQp:
         n_x, n_p, n_g: sizes of decision vector, parameters and constraints.
         n_decision: number of the original decision variables (before slacks).
         group_slices: name → row slice of each constraint group.
+        A_sparsity: sparsity of the constraint matrix.
+        x_from_z: ``R⁻¹`` of the identity-Hessian form (``x = R⁻¹ z``), None for a general Hessian.
+        hessian: 'identity' (preconditioned, ``H`` is the identity) or 'general'.
+        condition_number: condition number of the Hessian in the original variables ``x``.
     """
 
     name: str
@@ -99,6 +115,8 @@ class CondensedQp:
     group_slices: dict[str, slice] = field(default_factory=dict)
     A_sparsity: ca.Sparsity | None = None
     x_from_z: np.ndarray | None = None
+    hessian: Literal["identity", "general"] = "general"
+    condition_number: float = 1.0
 
 
 def _side(groups: list[ConstraintGroup], side: str, inf: float) -> tuple[ca.SX, np.ndarray]:
@@ -150,23 +168,32 @@ def _constant_hessian(d: QpDefinition) -> np.ndarray:
     return np.array(ca.Function("H", [], [H])()["o0"].full())
 
 
-def _precondition(d: QpDefinition, H: np.ndarray) -> tuple[QpDefinition, np.ndarray]:
+def _precondition(d: QpDefinition, H: np.ndarray) -> tuple[QpDefinition, np.ndarray] | None:
     """Rewrite ``d`` in the variables ``z = R x`` where ``H = Rᵀ R`` (Cholesky), so that its Hessian
-    is the identity.
+    is the identity; None when the factorisation fails or is not accurate (see below).
 
     Active-set solvers that factorise the Hessian and form ``A R⁻¹`` at every call (DAQP does) then
     skip most of their set-up. Simple bounds on ``x`` become constraint rows. The constants of
     ``A R⁻¹`` are folded by CasADi when the expressions are built, so the per-step cost is unchanged.
     Returns the new definition and ``R⁻¹`` (``x = R⁻¹ z``); ``H`` is the Hessian of ``d``.
+
+    The identity Hessian in ``z`` is the exact Hessian of the problem with ``H`` replaced by ``RᵀR``, so
+    the form is exact to the factorisation's backward error ``max|RᵀR − H| / max|H|``, accepted up to
+    :data:`FACTORISATION_TOLERANCE`. The deviation of the *computed* ``R⁻ᵀ H R⁻¹`` from the identity
+    (≈ ε·cond(H), 4e-8 at N = 24 for the tilt QP) is no error of this form: it is the rounding that
+    any double-precision solve of the same QP amplifies by cond(H), the general-Hessian path included
+    (measured in ``tests/test_conditioning.py``: the two paths agree with clarabel, this one closer).
     """
     n = int(d.x.numel())
-    R = np.linalg.cholesky(H).T
+    try:
+        R = np.linalg.cholesky(H).T
+    except np.linalg.LinAlgError:
+        return None
+    backward = float(np.abs(R.T @ R - H).max()) / max(float(np.abs(H).max()), 1e-300)
+    if not np.isfinite(backward) or backward > FACTORISATION_TOLERANCE:
+        return None
     Rinv = np.linalg.solve(R, np.eye(n))
     Rinv[np.abs(Rinv) < 1e-300] = 0.0
-    # R⁻ᵀ H R⁻¹ = I up to rounding; the exact identity lets DAQP take its diagonal-Hessian path
-    dev = float(np.abs(Rinv.T @ H @ Rinv - np.eye(n)).max())
-    if dev > 1e-8:
-        raise ValueError(f"{d.name}: preconditioned Hessian deviates from identity by {dev:.1e}")
     z = ca.SX.sym("z", n)
     x_of_z = ca.mtimes(ca.DM(Rinv), z)
 
@@ -202,23 +229,42 @@ def _precondition(d: QpDefinition, H: np.ndarray) -> tuple[QpDefinition, np.ndar
     return pre, Rinv
 
 
+def hessian_condition_number(H: np.ndarray) -> float:
+    """2-norm condition number of a symmetric Hessian (inf unless positive definite)."""
+    ev = np.linalg.eigvalsh(0.5 * (H + H.T))
+    return float(ev[-1] / ev[0]) if ev.size and ev[0] > 0 else (1.0 if not ev.size else np.inf)
+
+
 def condense(d: QpDefinition, soft: bool = False, precondition: bool = False) -> CondensedQp:
     """Condense ``d`` (or its soft variant) into a :class:`CondensedQp`.
 
     With ``precondition`` the QP is posed in the variables ``z = R x`` (identity Hessian, see
-    :func:`_precondition`); ``CondensedQp.x_from_z`` then maps a solution back.
+    :func:`_precondition`) when the Cholesky factorisation of its Hessian is accurate;
+    ``CondensedQp.x_from_z`` then maps a solution back and ``CondensedQp.hessian`` is 'identity'.
+    Otherwise (or without ``precondition``) the QP keeps its general Hessian ('general').
 
     Raises ValueError if the objective is not quadratic with a constant Hessian, or a constraint is
-    not affine in the decision variables.
+    not affine in the decision variables; :class:`~toolbox.exceptions.ModelError` if the Hessian's
+    condition number exceeds :data:`HESSIAN_CONDITION_LIMIT`.
     """
     n_decision = int(d.x.numel())
     if soft:
         d = _soften(d)
     x_from_z = None
     H_num = _constant_hessian(d)
-    if precondition:
-        d, x_from_z = _precondition(d, H_num)
+    cond = hessian_condition_number(H_num)
+    if not cond <= HESSIAN_CONDITION_LIMIT:
+        raise ModelError(
+            f"{d.name}: the QP Hessian's condition number {cond:.1e} exceeds {HESSIAN_CONDITION_LIMIT:.0e}, "
+            "beyond which it is not positive definite in double precision; raise the jerk weight or "
+            "lower the tracking weights"
+        )
+    hessian: Literal["identity", "general"] = "general"
+    pre = _precondition(d, H_num) if precondition else None
+    if pre is not None:
+        d, x_from_z = pre
         H_num = np.eye(int(d.x.numel()))
+        hessian = "identity"
     x, p = d.x, d.p
     n = int(x.numel())
     grad0 = ca.substitute(ca.gradient(d.objective, x), x, ca.DM.zeros(n))
@@ -282,4 +328,6 @@ def condense(d: QpDefinition, soft: bool = False, precondition: bool = False) ->
         group_slices=group_slices,
         A_sparsity=A.sparsity(),
         x_from_z=x_from_z,
+        hessian=hessian,
+        condition_number=cond,
     )
