@@ -71,6 +71,8 @@ def _print_plan(plan) -> None:
         f"mode {plan.mode}{axis}: status {plan.status}, fallback {plan.fallback}, solver {plan.solver}, "
         f"{plan.solve_time_s * 1e3:.3f} ms"
     )
+    if plan.validity != "ok":
+        print(f"  warning: {plan.validity}: {plan.validity_reason}")
     T = plan.sampling_period
     if "psi" in tr:
         print("  t [s]   psi [rad]  psi_dot [rad/s]  base vel [m/s]  jerk_b [m/s^3]")

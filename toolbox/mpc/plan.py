@@ -10,6 +10,12 @@ Fallbacks, in the order the solver layer tries them:
 * ``"zero_jerk"``: both failed and there was no previous plan: zero jerks from the current state.
 
 Whatever the fallback, every number in a plan is finite.
+
+A finite plan may still lie outside what its model describes: :func:`assess_validity` marks a tilt plan
+``validity = "outside_model"`` (with the reason) when the measured or a predicted tilt angle exceeds
+``supervisor.fallen_angle`` (0.45 rad in the shipped configs): there the linearised rotation (4) of the
+paper's tilt MPC misplaces the CoM heights by 1 − cos ψ ≥ 10 %, the robot is past any tilt it can
+recover from (the paper's largest recovered tilt is 0.32 rad), and the controller declares a fall.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from typing import Any
 import numpy as np
 
 FALLBACKS = ("none", "soft", "previous_plan", "zero_jerk")
+VALIDITIES = ("ok", "outside_model")
 
 
 @dataclass
@@ -43,6 +50,8 @@ class Plan:
             Shapes (N, 2) for x/y (world frame) and (N,) along the tilt direction.
         violation: largest constraint violation of the *hard* constraints by this plan.
         sampling_period: T of the plan, s.
+        validity: one of :data:`VALIDITIES` (see the module docstring).
+        validity_reason: why the plan is outside the model ('' when it is not).
     """
 
     mode: str
@@ -56,6 +65,8 @@ class Plan:
     trajectories: dict[str, np.ndarray] = field(repr=False)
     violation: float = 0.0
     sampling_period: float = 0.0
+    validity: str = "ok"
+    validity_reason: str = ""
 
     @property
     def ok(self) -> bool:
@@ -74,10 +85,35 @@ class Plan:
             "solve_time_s": self.solve_time_s,
             "sampling_period": self.sampling_period,
             "violation": self.violation,
+            "validity": self.validity,
+            "validity_reason": self.validity_reason,
         }
         for k, v in self.trajectories.items():
             d[k] = _axes(v) if v.ndim == 2 else v.tolist()
         return d
+
+
+def assess_validity(plan: Plan, psi_measured: float, psi_limit: float) -> Plan:
+    """Mark a tilt ``plan`` 'outside_model' when the measured tilt ``psi_measured`` or a predicted one
+    exceeds ``psi_limit`` (rad, the supervisor's fallen angle); other modes predict no tilt and are left
+    'ok'. Returns ``plan`` (changed in place)."""
+    psi = plan.trajectories.get("psi")
+    if plan.mode != "tilt" or psi is None:
+        return plan
+    worst = max(abs(float(psi_measured)), float(np.max(np.abs(psi), initial=0.0)))
+    if not worst <= psi_limit:
+        k = int(np.argmax(np.abs(psi))) if psi.size else -1
+        where = (
+            "measured"
+            if abs(float(psi_measured)) >= worst
+            else f"predicted at t = {(k + 1) * plan.sampling_period:.2f} s"
+        )
+        plan.validity = "outside_model"
+        plan.validity_reason = (
+            f"tilt angle {worst:.3g} rad ({where}) exceeds supervisor.fallen_angle = {psi_limit} rad: beyond "
+            "the linearised rotation (4) and any recoverable tilt"
+        )
+    return plan
 
 
 def _axes(a: np.ndarray) -> dict[str, list[float]]:

@@ -17,7 +17,7 @@ from toolbox.model.config import AXIS_NAMES, ControllerConfig
 from toolbox.model.robot import Robot
 from toolbox.mpc.landing import landing_definition
 from toolbox.mpc.no_tilt import no_tilt_definition
-from toolbox.mpc.plan import Plan
+from toolbox.mpc.plan import Plan, assess_validity
 from toolbox.mpc.state import MpcState, References, pack_parameters
 from toolbox.mpc.tilt import tilt_definition
 from toolbox.qp.backend import QpBackend, checked, max_violation
@@ -106,7 +106,7 @@ class Mpc:
         self._previous = x.copy()
         yaw = state.yaw
         frame_angle = 0.0 if self.frame_angle_offset is None else yaw + self.frame_angle_offset
-        return Plan(
+        plan = Plan(
             mode=self.mode,
             axis=self.axis,
             frame_angle=float(frame_angle),
@@ -119,6 +119,7 @@ class Mpc:
             violation=float(viol),
             sampling_period=self.T,
         )
+        return assess_validity(plan, state.psi[0], self.ctrl.supervisor.fallen_angle)
 
     def _shift(self, x: np.ndarray) -> np.ndarray:
         """Shift each jerk sequence of the decision vector by one sample, appending a zero jerk."""

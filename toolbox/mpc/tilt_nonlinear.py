@@ -95,7 +95,7 @@ from toolbox.model.equations import tilt_dynamics_along_direction
 from toolbox.model.prediction import check_sampling_period, prediction_matrices
 from toolbox.model.robot import Robot
 from toolbox.mpc.horizon import AxisMotion, rotate_to_frame, tilt_reach_bounds
-from toolbox.mpc.plan import Plan
+from toolbox.mpc.plan import Plan, assess_validity
 from toolbox.mpc.state import MpcState, References, pack_parameters, parameter_symbols
 from toolbox.qp.casadi_conic import _DAQP_EXIT, _silenced_c_output, conic_options
 
@@ -910,7 +910,7 @@ class NonlinearTiltMpc:
                 np.nan_to_num(v, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
             viol = viol if np.isfinite(viol) else float("inf")
         self._previous = x.copy()
-        return Plan(
+        plan = Plan(
             mode=self.mode,
             axis=self.axis,
             frame_angle=float(state.yaw + self.frame_angle_offset),
@@ -923,6 +923,7 @@ class NonlinearTiltMpc:
             violation=float(viol) if np.isfinite(viol) else float(np.finfo(float).max),
             sampling_period=self.T,
         )
+        return assess_validity(plan, state.psi[0], self.ctrl.supervisor.fallen_angle)
 
 
 def build_nonlinear_tilt_mpc(

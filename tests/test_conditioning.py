@@ -1,0 +1,219 @@
+"""Every MPC builds and solves a falling state over the design space, or is refused in one line.
+
+Sweep: horizons 4–40, sampling periods 0.02–0.3 s (T_crit = 0.629 s is far), each weight over six
+decades (10⁻³…10³ times the paper's). For each design the DAQP plan (identity-Hessian form where the
+Cholesky factorisation is accurate, see :func:`toolbox.qp.definition._precondition`) is compared with
+an independent solver, clarabel (interior point, polished on its active set), on the predicted
+trajectories and on the objective evaluated from the QP definition itself; the general-Hessian path
+(``build_mpc(precondition=False)``) is compared with clarabel too. A design beyond the limit of double
+precision (tilt matrix of (16) with condition number above ``TILT_CONDITION_LIMIT``) must be refused with
+a one-line :class:`~toolbox.exceptions.ModelError` that names the limit.
+
+Tolerances (measured worst case over the full sweep in parentheses, see the README's Solvers section):
+predicted ψ 1e-4 rad, ψ̇ 1e-3 rad/s, objective 1e-6 relative for the identity form; ten times looser
+for the general-Hessian form, which is the less accurate of the two at the ill-conditioned corner
+(N = 32, T = 0.1 s, tilt jerk weight 1e-6: 6e-4 rad against 9e-6 rad).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+import yaml
+
+from toolbox.cli import main
+from toolbox.exceptions import ModelError
+from toolbox.model.config import ControllerConfig
+from toolbox.model.prediction import TILT_CONDITION_LIMIT
+from toolbox.mpc.sampling import random_state
+from toolbox.mpc.solve_mpc import build_mpc, definition
+from toolbox.mpc.state import MpcState, pack_parameters
+
+from .conftest import CONTROLLER_YAML, ROBOT_YAML
+
+HORIZONS = (4, 8, 16, 24, 32, 40)
+PERIODS = (0.02, 0.05, 0.1, 0.2, 0.3)
+FACTORS = (1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3)
+MPCS = (("no_tilt", None), ("tilt", "front"), ("tilt", "left"), ("tilt", "right"), ("landing", "front"))
+WEIGHTS = {  # the weights each MPC uses, as (section, key)
+    "no_tilt": [("no_tilt", k) for k in ("base_velocity", "cop_centring", "upper_body_centring", "jerk")],
+    "tilt": [("tilt", k) for k in ("tilt_angle", "tilt_rate", "jerk")],
+    "landing": [("landing", k) for k in ("cop_centring", "upper_body_centring", "jerk")],
+}
+TOL = {"psi": 1e-4, "psi_dot": 1e-3, "b_vel": 1e-5, "c_pos": 1e-6, "objective": 1e-6}
+GENERAL_FACTOR = 10.0
+WORST: dict[tuple[str, str], float] = {}
+"""Largest difference to clarabel seen in this session, per (Hessian form, quantity): printed by the
+slow sweeps (``pytest -s``) for the README's figures."""
+
+FALLING = MpcState(b=np.zeros((2, 3)), c=np.zeros((2, 3)), psi=[0.05, 1.0, 0.0], yaw=0.3, yaw_rate=0.0)
+"""ψ = 0.05 rad, ψ̇ = 1 rad/s: tips over without help (passive threshold ≈ 0.68 rad/s from 0.05 rad)."""
+
+
+def variant(
+    controller: ControllerConfig, N: int, T: float, weight: tuple[str, str] | None = None, factor: float = 1.0
+) -> ControllerConfig:
+    """The paper controller with horizon N, sampling period T and one weight scaled by ``factor``."""
+    d = controller.model_dump()
+    d["horizon"], d["sampling_period"], d["resolve_period"] = N, T, min(d["resolve_period"], T)
+    if weight is not None:
+        section, key = weight
+        d[section]["weights"][key] *= factor
+    return ControllerConfig.model_validate(d)
+
+
+def _state(mode: str) -> tuple[MpcState, object]:
+    if mode == "tilt":
+        return FALLING, None
+    # three wheels: a moving state of the sampler (landing: the state the supervisor hands over)
+    return random_state(np.random.default_rng(5), "tilt" if mode == "landing" else mode)
+
+
+def check_design(robot, ctrl: ControllerConfig, mode: str, axis: str | None) -> str:
+    """Build and solve one design with DAQP (both Hessian forms) and clarabel; 'refused' if refused."""
+    try:
+        fast = build_mpc(robot, ctrl, mode, axis, "daqp")
+    except ModelError as exc:
+        msg = str(exc)
+        assert "\n" not in msg
+        limit = f"{TILT_CONDITION_LIMIT:.0e}" in msg or "solver.max_condition_number" in msg
+        assert "ill-conditioned" in msg and "condition number" in msg and limit, msg
+        assert mode != "no_tilt" and mode != "landing", f"{mode} refused: {msg}"
+        return "refused"
+    general = build_mpc(robot, ctrl, mode, axis, "daqp", precondition=False)
+    reference = build_mpc(robot, ctrl, mode, axis, "clarabel")
+    assert fast.hard.hessian == "identity"  # the fast path holds wherever the design is accepted
+    assert general.hard.hessian == "general"
+    d = definition(robot, ctrl, mode, axis)
+    objective = ca.Function("objective", [d.x, d.p], [d.objective])
+    state, refs = _state(mode)
+    p = pack_parameters(state, refs, np.empty(fast.hard.n_p))
+    ref = reference.solve(state, refs)
+    f_ref = float(objective(ref.decision, p))
+    keys = ("psi", "psi_dot") if mode == "tilt" else ("b_vel", "c_pos")
+    for mpc, factor in ((fast, 1.0), (general, GENERAL_FACTOR)):
+        plan = mpc.solve(state, refs)
+        assert plan.fallback == ref.fallback, (mode, plan.status, ref.status)
+        assert plan.fallback in ("none", "soft"), plan.status
+        for k in keys:
+            err = float(np.abs(plan.trajectories[k] - ref.trajectories[k]).max())
+            WORST[mpc.hard.hessian, k] = max(WORST.get((mpc.hard.hessian, k), 0.0), err)
+            assert err <= factor * TOL[k], (k, err, mpc.hard.hessian)
+        if plan.fallback == "none":  # the soft problem's objective has slacks too
+            f = float(objective(plan.decision, p))
+            rel = abs(f - f_ref) / max(1.0, abs(f_ref))
+            WORST[mpc.hard.hessian, "objective"] = max(WORST.get((mpc.hard.hessian, "objective"), 0.0), rel)
+            assert abs(f - f_ref) <= factor * TOL["objective"] * max(1.0, abs(f_ref)), (f, f_ref)
+    return "solved"
+
+
+# the issue's table (N = 32 is in the slow sweep: 18 s to build), corners of the (N, T) square, the
+# extreme jerk weights
+DEFAULT_GRID = [(24, 0.1), (16, 0.2), (4, 0.02), (8, 0.3)]
+DEFAULT_WEIGHTS = [(m, w, f) for m in WEIGHTS for w in WEIGHTS[m] for f in (1e-3, 1e3) if w[1] == "jerk"]
+
+
+@pytest.mark.parametrize("N,T", DEFAULT_GRID)
+def test_tilt_designs_of_the_issue_build_and_agree_with_clarabel(robot, controller, N, T):
+    assert check_design(robot, variant(controller, N, T), "tilt", "front") == "solved"
+
+
+@pytest.mark.parametrize("factor", [1e-2, 1e-3])
+def test_small_tilt_jerk_weights_build_and_agree_with_clarabel(robot, controller, factor):
+    ctrl = variant(controller, 16, 0.1, ("tilt", "jerk"), factor)  # jerk 1e-5 and 1e-6 of the issue
+    assert check_design(robot, ctrl, "tilt", "front") == "solved"
+
+
+@pytest.mark.parametrize("mode,weight,factor", DEFAULT_WEIGHTS)
+def test_extreme_jerk_weights_build_and_agree(robot, controller, mode, weight, factor):
+    axis = None if mode == "no_tilt" else "front"
+    assert check_design(robot, variant(controller, 16, 0.1, weight, factor), mode, axis) == "solved"
+
+
+@pytest.mark.parametrize("N,T", [(40, 0.1), (24, 0.3), (40, 0.3)])
+def test_designs_beyond_double_precision_are_refused_in_one_line(robot, controller, N, T):
+    assert check_design(robot, variant(controller, N, T), "tilt", "front") == "refused"
+
+
+def test_nonlinear_tilt_builds_for_the_designs_of_the_issue(robot, controller):
+    """The nonlinear tilt MPC (multiple shooting, no condensed Hessian) on the issue's failing designs:
+    its DAQP and qpOASES plans agree on the falling state."""
+    from toolbox.mpc.tilt_nonlinear import build_nonlinear_tilt_mpc
+
+    for N, T, jerk in [(24, 0.1, 1.0), (16, 0.2, 1.0), (16, 0.1, 1e-3)]:
+        ctrl = variant(controller, N, T, ("tilt", "jerk"), jerk)
+        mpcs = [build_nonlinear_tilt_mpc(robot, ctrl, "front", b) for b in ("daqp", "qpoases")]
+        plans = [m.solve(FALLING) for m in mpcs]
+        for plan in plans:
+            assert plan.fallback == "none", (N, T, jerk, plan.status)
+        assert np.abs(plans[0].trajectories["psi"] - plans[1].trajectories["psi"]).max() < 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode,axis", MPCS)
+def test_full_sweep_of_horizons_and_periods(robot, controller, mode, axis):
+    outcomes = {}
+    for N, T in itertools.product(HORIZONS, PERIODS):
+        outcomes[N, T] = check_design(robot, variant(controller, N, T), mode, axis)
+    print(mode, axis, "refused:", sorted(k for k, v in outcomes.items() if v == "refused"), "worst:", WORST)
+    assert outcomes[16, 0.1] == "solved"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", list(WEIGHTS))
+@pytest.mark.parametrize("N,T", [(16, 0.1), (32, 0.1), (16, 0.2)])
+def test_full_sweep_of_weights(robot, controller, mode, N, T):
+    axis = None if mode == "no_tilt" else "front"
+    for weight, factor in itertools.product(WEIGHTS[mode], FACTORS):
+        assert check_design(robot, variant(controller, N, T, weight, factor), mode, axis) == "solved"
+    print(mode, N, T, "worst:", WORST)
+
+
+def _state_json(psi_dot: float) -> str:
+    zero = {"x": [0.0, 0.0, 0.0], "y": [0.0, 0.0, 0.0]}
+    return json.dumps({"b": zero, "c": zero, "psi": [0.05, psi_dot, 0.0]})
+
+
+@pytest.mark.parametrize("psi_dot,validity", [(100.0, "outside_model"), (1.0, "ok")])
+def test_plan_reports_a_state_outside_the_model(capsys, psi_dot, validity):
+    """ψ̇ = 100 rad/s: the QP is 'optimal' but its ψ reaches thousands of radians (the unstable mode,
+    e^{ωt} with ω ≈ 3.9 s⁻¹, from 100 rad/s); the plan says it is outside the model and why."""
+    args = ["plan", "--robot", str(ROBOT_YAML), "--controller", str(CONTROLLER_YAML), "--mode", "tilt"]
+    assert main([*args, "--axis", "front", "--json", "--state", _state_json(psi_dot)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["validity"] == validity
+    beyond = max(abs(v) for v in out["psi"]) > 0.45  # supervisor.fallen_angle of paper.yaml
+    assert beyond == (validity == "outside_model")
+    assert ("supervisor.fallen_angle" in out["validity_reason"]) == beyond
+
+
+def test_run_near_the_critical_period_builds_and_a_refused_design_is_one_line(
+    tmp_path, capsys, robot, controller
+):
+    """T = 0.665 s, N = 3 (5.7 % above T_crit) used to die with a traceback in `toolbox run`: its MPCs
+    now build and solve; a design beyond the precision limit gives exit 2 and one line."""
+    from toolbox.control.controller import build_mpcs
+
+    mpcs = build_mpcs(robot, variant(controller, 3, 0.665))
+    plan = mpcs[("tilt", "front")].solve(FALLING)
+    assert plan.fallback in ("none", "soft") and np.all(np.isfinite(plan.trajectories["psi"]))
+    ctrl = tmp_path / "n40.yaml"
+    ctrl.write_text(yaml.safe_dump(variant(controller, 40, 0.1).model_dump()))
+    args = [
+        "plan",
+        "--robot",
+        str(ROBOT_YAML),
+        "--controller",
+        str(ctrl),
+        "--mode",
+        "tilt",
+        "--axis",
+        "front",
+    ]
+    assert main([*args, "--state", _state_json(1.0)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "ill-conditioned" in err and "horizon = 40" in err
