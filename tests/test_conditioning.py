@@ -9,10 +9,11 @@ trajectories and on the objective evaluated from the QP definition itself; the g
 precision (tilt matrix of (16) with condition number above ``TILT_CONDITION_LIMIT``) must be refused with
 a one-line :class:`~toolbox.exceptions.ModelError` that names the limit.
 
-Tolerances (measured worst case over the full sweep in parentheses, see the README's Solvers section):
-predicted ψ 1e-4 rad, ψ̇ 1e-3 rad/s, objective 1e-6 relative for the identity form; ten times looser
-for the general-Hessian form, which is the less accurate of the two at the ill-conditioned corner
-(N = 32, T = 0.1 s, tilt jerk weight 1e-6: 6e-4 rad against 9e-6 rad).
+Tolerances: predicted ψ 1e-4 rad, ψ̇ 1e-3 rad/s, objective 1e-6 relative for the identity form; ten
+times looser for the general-Hessian form, the less accurate of the two at the ill-conditioned corner
+(N = 32, T = 0.1 s, tilt jerk weight 1e-6: 6e-4 rad against 9e-6 rad from clarabel's ψ). Measured over
+the (N, T) sweep of the front tilt MPC (22 designs built, 8 refused): identity form ψ 3.4e-7 rad,
+ψ̇ 2.0e-6 rad/s, objective 1.2e-9; general form ψ 1.8e-6 rad, ψ̇ 1.6e-5 rad/s, objective 4.0e-9.
 """
 
 from __future__ import annotations
@@ -217,3 +218,29 @@ def test_run_near_the_critical_period_builds_and_a_refused_design_is_one_line(
     assert main([*args, "--state", _state_json(1.0)]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "ill-conditioned" in err and "horizon = 40" in err
+
+
+@pytest.mark.slow
+def test_export_of_the_general_hessian_path_matches_python(robot, controller, tmp_path):
+    """The C export generates the general-Hessian form too: MPCs built with ``precondition=False``
+    (N = 6), exported, built at -O0 and replayed against Python on the verification states (≈ 4 min)."""
+    import shutil
+
+    from toolbox.export.codegen import export_controller
+    from toolbox.export.verify import verify_export
+    from toolbox.model.config import AXIS_NAMES
+
+    if shutil.which("cc") is None or shutil.which("make") is None:
+        pytest.skip("no C toolchain")
+    ctrl = variant(controller, 6, controller.sampling_period)
+    ctrl_yaml = tmp_path / "ctrl.yaml"
+    ctrl_yaml.write_text(yaml.safe_dump(ctrl.model_dump()))
+    mpcs = {("no_tilt", None): build_mpc(robot, ctrl, "no_tilt", None, "daqp", precondition=False)}
+    for axis in AXIS_NAMES:
+        for mode in ("tilt", "landing"):
+            mpcs[mode, axis] = build_mpc(robot, ctrl, mode, axis, "daqp", precondition=False)
+    assert {m.hard.hessian for m in mpcs.values()} == {"general"}
+    _, prep = export_controller(ROBOT_YAML, ctrl_yaml, tmp_path / "export", prefix="tbx", mpcs=mpcs)
+    report = verify_export(tmp_path / "export", prep, jobs=1, make_variables={"CASADI_OPT": "-O0"})
+    summary = report.summary()
+    assert report.ok and summary["decisions_identical"], summary
