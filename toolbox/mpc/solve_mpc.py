@@ -18,7 +18,7 @@ from toolbox.model.config import AXIS_NAMES, ControllerConfig
 from toolbox.model.robot import Robot
 from toolbox.mpc.landing import landing_definition
 from toolbox.mpc.no_tilt import no_tilt_definition
-from toolbox.mpc.plan import Plan
+from toolbox.mpc.plan import Plan, assess_validity
 from toolbox.mpc.state import MpcState, References, pack_parameters
 from toolbox.mpc.tilt import tilt_definition
 from toolbox.qp.backend import QpBackend, checked, max_violation
@@ -55,13 +55,22 @@ def definition(robot: Robot, ctrl: ControllerConfig, mode: str, axis: str | None
 class Mpc:
     """An MPC of one mode (and axis) with its backend and fallbacks; build with :func:`build_mpc`."""
 
-    def __init__(self, robot: Robot, ctrl: ControllerConfig, mode: str, axis: str | None, backend: str):
+    def __init__(
+        self,
+        robot: Robot,
+        ctrl: ControllerConfig,
+        mode: str,
+        axis: str | None,
+        backend: str,
+        precondition: bool = True,
+    ):
         self.robot, self.ctrl = robot, ctrl
         self.mode, self.axis = mode, axis if mode != "no_tilt" else None
         d = definition(robot, ctrl, mode, axis)
         self.backend_name = backend
         # DAQP re-factorises the Hessian at every call: give it the problem in Cholesky variables
-        pre = backend == "daqp"
+        # (condense keeps the general Hessian when the factorisation is not accurate)
+        pre = backend == "daqp" and precondition
         #: the condensed hard QP as the backend solves it (in z = R x when preconditioned)
         self.hard = condense(d, precondition=pre)
         self._hard = make_backend(self.hard, backend, ctrl)
@@ -116,7 +125,7 @@ class Mpc:
         viol = found["violation"] if fallback == "none" else self._hard_violation(x, p)
         yaw = state.yaw
         frame_angle = 0.0 if self.frame_angle_offset is None else yaw + self.frame_angle_offset
-        return Plan(
+        plan = Plan(
             mode=self.mode,
             axis=self.axis,
             frame_angle=float(frame_angle),
@@ -129,6 +138,7 @@ class Mpc:
             violation=float(viol),
             sampling_period=self.T,
         )
+        return assess_validity(plan, state.psi[0], self.ctrl.supervisor.fallen_angle)
 
     def _hard_violation(self, x: np.ndarray, p: np.ndarray) -> float:
         q, A, lba, uba, lbx, ubx = self.hard.qp_data(p)
@@ -149,10 +159,19 @@ def _unstack(traj: np.ndarray, slices: dict) -> dict[str, np.ndarray]:
 
 
 def build_mpc(
-    robot: Robot, ctrl: ControllerConfig, mode: str, axis: str | None = None, backend: str | None = None
+    robot: Robot,
+    ctrl: ControllerConfig,
+    mode: str,
+    axis: str | None = None,
+    backend: str | None = None,
+    precondition: bool = True,
 ) -> Mpc:
-    """Condense the MPC of ``mode`` (and ``axis``) once and bind the backend (default: the config's)."""
+    """Condense the MPC of ``mode`` (and ``axis``) once and bind the backend (default: the config's).
+
+    ``precondition=False`` gives DAQP the general Hessian instead of the identity-Hessian form (the
+    path :func:`~toolbox.qp.definition.condense` also takes when the Cholesky factorisation fails).
+    """
     backend = backend or ctrl.solver.backend
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
-    return Mpc(robot, ctrl, mode, axis, backend)
+    return Mpc(robot, ctrl, mode, axis, backend, precondition)
