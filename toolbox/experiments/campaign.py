@@ -35,6 +35,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from toolbox import atomic
 from toolbox.exceptions import ConfigError, ToolboxError
+from toolbox.experiments.recovery_map import CellSpec, RecoveryMapSpec
 
 CALIBRATION_QUANTITIES = ("psi_dot_d",)
 
@@ -71,6 +72,12 @@ class RunSpec(_Strict):
     overrides: dict[str, Any] = Field(default_factory=dict, description="Deep-merged into the scenario.")
     calibrate: CalibrateSpec | None = Field(default=None, description="Force calibration before the run.")
     paper: dict[str, float | None] = Field(default_factory=dict, description="Reference numbers for reports.")
+    open_loop: bool = Field(
+        default=False,
+        description="Also measure the push with the controller off (summary 'open_loop', "
+        "'psi_dot_d_open_loop'; see toolbox.experiments.open_loop).",
+    )
+    recovery: CellSpec | None = Field(default=None, description="A recovery-map cell (set by recovery_map).")
 
 
 class CampaignSpec(_Strict):
@@ -91,12 +98,22 @@ class CampaignSpec(_Strict):
         "deep-merged last (e.g. {linear: {}, baseline: {controller_overrides: {supervisor: "
         "{enabled: false}}}}).",
     )
-    report: Literal["table", "fig8", "comparison"] = Field(default="table")
+    report: Literal["table", "fig8", "comparison", "recovery_map"] = Field(default="table")
+    open_loop: bool = Field(
+        default=False, description="Every run also measures its push open loop (RunSpec.open_loop)."
+    )
+    recovery_map: RecoveryMapSpec | None = Field(
+        default=None,
+        description="Largest recovered push per duration × direction × speed and the recovery ratio "
+        "(see toolbox.experiments.recovery_map); use with report: recovery_map.",
+    )
 
     @model_validator(mode="after")
     def _not_empty(self) -> CampaignSpec:
-        if not self.runs and not self.grid:
-            raise ValueError("campaign needs 'runs' or 'grid'")
+        if not self.runs and not self.grid and self.recovery_map is None:
+            raise ValueError("campaign needs 'runs', 'grid' or 'recovery_map'")
+        if (self.report == "recovery_map") != (self.recovery_map is not None):
+            raise ValueError("report: recovery_map and a recovery_map section go together")
         for path, values in self.grid.items():
             if not values:
                 raise ValueError(f"campaign.grid.{path} must list at least one value")
@@ -153,6 +170,16 @@ def expand_runs(base: dict[str, Any], spec: CampaignSpec) -> list[tuple[RunSpec,
             name = "grid_" + "_".join(label)
             d["name"] = name
             out.append((RunSpec(name=name), d))
+    if spec.recovery_map is not None:
+        from toolbox.experiments.recovery_map import cells
+
+        yaw = float((base.get("initial") or {}).get("yaw", 0.0))
+        for name, overrides, cell in cells(spec.recovery_map, yaw):
+            d = deep_merge(base, overrides)
+            d["name"] = name
+            out.append((RunSpec(name=name, recovery=cell), d))
+    if spec.open_loop:
+        out = [(run.model_copy(update={"open_loop": True}), d) for run, d in out]
     if spec.variants:
         expanded = []
         for vname, overrides in spec.variants.items():
@@ -268,6 +295,10 @@ def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
     from toolbox.experiments.scenario import parse_scenario
 
     run = RunSpec.model_validate(payload["run"])
+    if run.recovery is not None:
+        from toolbox.experiments.recovery_map import execute_cell
+
+        return execute_cell(payload, run.recovery)
     data, path, backend = payload["scenario"], Path(payload["path"]), payload["backend"]
     calibration = None
     if run.calibrate is not None:
@@ -280,6 +311,11 @@ def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
     result.summary["calibration"] = calibration
     result.summary["push_force"] = [list(p["force"]) for p in data.get("pushes", [])]
     result.summary["paper"] = dict(run.paper)
+    if run.open_loop:
+        from toolbox.experiments.open_loop import open_loop_push
+
+        result.summary["open_loop"] = open_loop_push(scenario, backend)
+        result.summary["psi_dot_d_open_loop"] = result.summary["open_loop"]["psi_dot_end"]
     write_results(result, scenario, Path(payload["out"]))
     return result.summary
 
@@ -395,6 +431,11 @@ def write_campaign_report(
 
     out.mkdir(parents=True, exist_ok=True)
     atomic.write_json(out / "results.json", summaries)
+    if spec.report == "recovery_map":
+        from toolbox.experiments.recovery_map import write_report
+
+        write_report(summaries, scenario, out)
+        return
     if spec.report == "fig8":
         md, png = fig8_report(summaries, scenario)
     elif spec.report == "comparison":

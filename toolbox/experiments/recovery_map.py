@@ -1,0 +1,442 @@
+"""Recovery maps: the largest push each controller recovers, and how close that is to the physical limit.
+
+A campaign with a ``recovery_map`` section (see :class:`RecoveryMapSpec`) makes one run per **cell**
+(push duration × push direction × initial speed, once per campaign variant). A cell's run:
+
+1. finds, by a bracket search and a bisection on the force magnitude (:func:`largest_recovered`),
+   the largest constant push the closed loop recovers (``recovered`` of the runner's summary); the
+   bracket search checks forces above the first failure and reports a **non-monotonic** outcome
+   instead of assuming it away;
+2. measures that push **open loop** (:func:`toolbox.experiments.open_loop.open_loop_push`: the same
+   push with the controller off, the actuators holding the pre-push command), so that every
+   controller is judged on the same push-end state, and records the peak of ψ̇ shortly after;
+3. divides the open-loop tilt rate at the push end by the viability limit at that push-end state
+   (:func:`recovery_ratio`: the largest recoverable ψ̇ at the push-end ψ with the push-end base and
+   upper-body motion, from :mod:`toolbox.viability`, the exact two-mass model with the configured
+   limits): the **recovery ratio** (1 = the controller recovers everything the robot could);
+4. writes the recovered run at the largest force to ``<out>/runs/<cell>__<variant>/`` (summary with a
+   ``recovery_map`` entry, log, plots); resume and the process pool are the campaign's.
+
+Scenario file::
+
+    campaign:
+      report: recovery_map
+      variants: {paper: {}, nonlinear: {controller: ../configs/controllers/paper_nonlinear.yaml}}
+      recovery_map:
+        durations: [0.05, 0.2, 0.5]       # s
+        directions: [behind, side, diagonal]
+        speeds: [0.0, 0.5]                # m/s, forward, initial and reference velocity
+        search: {tolerance: 5.0, relative_tolerance: 0.02}
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+# Azimuth of the push force in the robot's base frame at t = 0, degrees (x forward, y left): a push
+# 'behind' comes from behind the robot and pushes it forward.
+DIRECTIONS: dict[str, float] = {
+    "behind": 0.0,
+    "diagonal": 45.0,
+    "side": 90.0,
+    "front": 180.0,
+    "side_right": -90.0,
+}
+DirectionName = Literal["behind", "diagonal", "side", "front", "side_right"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SearchSpec(_Strict):
+    """Bracket search and bisection on the force magnitude of a cell's push (N).
+
+    The first trial is ``impulse_start / duration`` clamped to [force_min, force_max]; the bracket is
+    grown (or shrunk) by ``growth`` per trial until one force is recovered and the next is not; then
+    ``check_above`` forces above the first failure (×growth each) are tried (any recovered one marks
+    the cell non-monotonic); then the bracket is bisected until its width is at most the smaller of
+    ``tolerance`` and ``relative_tolerance`` × the recovered force.
+    """
+
+    force_min: float = Field(default=5.0, gt=0.0, le=1e4, description="Smallest force tried, N.")
+    force_max: float = Field(default=2000.0, gt=0.0, le=1e5, description="Largest force tried, N.")
+    impulse_start: float = Field(
+        default=12.0, gt=0.0, le=1e3, description="First trial force × push duration, N·s."
+    )
+    growth: float = Field(default=1.5, gt=1.0, le=4.0, description="Bracket growth factor per trial.")
+    tolerance: float = Field(default=5.0, gt=0.0, le=1e3, description="Bracket width accepted, N.")
+    relative_tolerance: float = Field(
+        default=0.02, gt=0.0, le=0.5, description="Bracket width accepted, fraction of the force."
+    )
+    check_above: int = Field(
+        default=1, ge=0, le=5, description="Forces tried above the first failure (non-monotonic check)."
+    )
+    max_trials: int = Field(default=40, ge=2, le=200, description="Closed-loop runs at most per cell.")
+
+    @model_validator(mode="after")
+    def _range(self) -> SearchSpec:
+        if self.force_min >= self.force_max:
+            raise ValueError(f"force_min = {self.force_min} N must be < force_max = {self.force_max} N")
+        return self
+
+
+class RecoveryMapSpec(_Strict):
+    """The ``campaign.recovery_map`` section: the cells of the map and the search settings."""
+
+    durations: list[float] = Field(default=[0.05, 0.2, 0.5], min_length=1, description="Push durations, s.")
+    directions: list[DirectionName] = Field(
+        default=["behind", "side", "diagonal"],
+        min_length=1,
+        description=f"Push directions {list(DIRECTIONS)}.",
+    )
+    speeds: list[float] = Field(
+        default=[0.0, 0.5],
+        min_length=1,
+        description="Forward base speed before the push (initial state and no-tilt reference), m/s.",
+    )
+    height: float = Field(default=0.9, gt=0.0, le=3.0, description="Push height above the ground, m.")
+    start: float = Field(default=0.2, ge=0.0, le=10.0, description="Push start, s.")
+    profile: Literal["constant", "ramp", "half_sine"] = Field(default="constant", description="Push profile.")
+    peak_window: float = Field(
+        default=0.2, ge=0.0, le=2.0, description="Open loop: window after the push end for the ψ̇ peak, s."
+    )
+    viability_model: str = Field(
+        default="exact", description="Model of the viability limit (toolbox.viability)."
+    )
+    search: SearchSpec = Field(default_factory=SearchSpec)
+
+    @model_validator(mode="after")
+    def _values(self) -> RecoveryMapSpec:
+        for i, d in enumerate(self.durations):
+            if not 0.0 < d <= 10.0:
+                raise ValueError(f"durations.{i} = {d} s must be in (0, 10]")
+        for i, v in enumerate(self.speeds):
+            if not -2.0 <= v <= 2.0:
+                raise ValueError(f"speeds.{i} = {v} m/s must be in [-2, 2]")
+        for name, values in (("durations", self.durations), ("directions", self.directions)):
+            if len(set(values)) != len(values):
+                raise ValueError(f"{name} must not repeat a value")
+        if len(set(self.speeds)) != len(self.speeds):
+            raise ValueError("speeds must not repeat a value")
+        return self
+
+
+class CellSpec(_Strict):
+    """One cell of a recovery map (carried by the campaign's run spec)."""
+
+    duration: float = Field(gt=0.0, description="Push duration, s.")
+    direction: DirectionName
+    speed: float = Field(description="Forward base speed before the push, m/s.")
+    peak_window: float = Field(ge=0.0)
+    viability_model: str = "exact"
+    search: SearchSpec = Field(default_factory=SearchSpec)
+
+
+def cells(spec: RecoveryMapSpec, yaw: float = 0.0) -> list[tuple[str, dict[str, Any], CellSpec]]:
+    """(run name, scenario overrides, cell) for every cell of the map, the robot heading ``yaw`` (rad).
+
+    The overrides set the one push (unit direction × the first trial force), the initial base
+    velocity and the no-tilt reference (``speed`` along the heading).
+    """
+    out = []
+    for direction in spec.directions:
+        for duration in spec.durations:
+            for speed in spec.speeds:
+                az = math.radians(DIRECTIONS[direction]) + yaw
+                f0 = _clamp(spec.search.impulse_start / duration, spec.search)
+                velocity = [speed * math.cos(yaw), speed * math.sin(yaw)]
+                overrides = {
+                    "pushes": [
+                        {
+                            "force": [f0 * math.cos(az), f0 * math.sin(az), 0.0],
+                            "height": spec.height,
+                            "start": spec.start,
+                            "duration": duration,
+                            "profile": spec.profile,
+                        }
+                    ],
+                    "initial": {"base_velocity": velocity},
+                    "reference": {"base_velocity": velocity},
+                }
+                cell = CellSpec(
+                    duration=duration,
+                    direction=direction,
+                    speed=speed,
+                    peak_window=spec.peak_window,
+                    viability_model=spec.viability_model,
+                    search=spec.search,
+                )
+                out.append((f"{direction}_t{duration:g}_v{speed:g}", overrides, cell))
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# The search
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class SearchResult:
+    """Outcome of :func:`largest_recovered` (forces in N).
+
+    Attributes:
+        largest_recovered: the largest force found recovered (None: not even ``force_min``).
+        smallest_failed: the smallest force above it found not recovered (None: recovered up to
+            ``force_max``, the bracket is open).
+        trials: every (force, recovered) tried, in order.
+        non_monotonic: forces above ``smallest_failed`` that were recovered (empty: none seen).
+        converged: the bracket is closed and no wider than the tolerance.
+    """
+
+    largest_recovered: float | None
+    smallest_failed: float | None
+    trials: list[tuple[float, bool]] = field(default_factory=list)
+    non_monotonic: list[float] = field(default_factory=list)
+    converged: bool = False
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "largest_recovered": self.largest_recovered,
+            "smallest_failed": self.smallest_failed,
+            "trials": [[f, ok] for f, ok in self.trials],
+            "non_monotonic": list(self.non_monotonic),
+            "converged": self.converged,
+        }
+
+
+def _clamp(force: float, search: SearchSpec) -> float:
+    return min(max(force, search.force_min), search.force_max)
+
+
+def largest_recovered(outcome: Callable[[float], bool], search: SearchSpec, start: float) -> SearchResult:
+    """The largest force ``f`` with ``outcome(f)`` True (recovered), by bracket search and bisection.
+
+    ``start`` is the first trial (clamped to the search range). See :class:`SearchSpec`. The outcome is
+    not assumed monotonic: forces above the first failure are tried and any recovered one is
+    reported in ``non_monotonic`` (the bisection then still refines the first bracket, the one
+    starting from the small forces).
+    """
+    trials: list[tuple[float, bool]] = []
+
+    def trial(force: float) -> bool:
+        ok = bool(outcome(force))
+        trials.append((force, ok))
+        return ok
+
+    lo: float | None = None
+    hi: float | None = None
+    f = _clamp(start, search)
+    if trial(f):
+        lo = f
+        while hi is None and lo < search.force_max and len(trials) < search.max_trials:
+            f = _clamp(lo * search.growth, search)
+            if trial(f):
+                lo = f
+            else:
+                hi = f
+    else:
+        hi = f
+        while lo is None and hi > search.force_min and len(trials) < search.max_trials:
+            f = _clamp(hi / search.growth, search)
+            if trial(f):
+                lo = f
+            else:
+                hi = f
+    if lo is None or hi is None:  # nothing recovered, or recovered up to force_max (or out of trials)
+        return SearchResult(lo, hi, trials, [], False)
+    non_monotonic = []
+    f = hi
+    for _ in range(search.check_above):
+        f = _clamp(f * search.growth, search)
+        if len(trials) >= search.max_trials or f <= hi or any(abs(f - g) < 1e-9 for g, _ in trials):
+            break
+        if trial(f):
+            non_monotonic.append(f)
+
+    def width_ok(a: float, b: float) -> bool:
+        return b - a <= min(search.tolerance, search.relative_tolerance * a)
+
+    while not width_ok(lo, hi) and len(trials) < search.max_trials:
+        mid = 0.5 * (lo + hi)
+        if trial(mid):
+            lo = mid
+        else:
+            hi = mid
+    return SearchResult(lo, hi, trials, non_monotonic, width_ok(lo, hi))
+
+
+# --------------------------------------------------------------------------------------------------
+# The ratio
+# --------------------------------------------------------------------------------------------------
+
+LimitFunction = Callable[..., tuple[float | None, str]]
+
+
+def viability_limit(
+    robot,
+    controller_config,
+    axis: str,
+    psi: float,
+    *,
+    base_velocity: float = 0.0,
+    base_acceleration: float = 0.0,
+    upper_body_offset: float = 0.0,
+    upper_body_velocity: float = 0.0,
+    model: str = "exact",
+) -> tuple[float | None, str]:
+    """(largest recoverable ψ̇ in rad/s or None, status) at this state, from :mod:`toolbox.viability`.
+
+    The motion arguments are along the tilt direction of ``axis`` (see
+    :func:`toolbox.experiments.open_loop.state_along_axis`). Without the viability package the
+    status says so and the limit is None (the report shows no ratio rather than a made-up one).
+    """
+    try:
+        from toolbox.viability import ViabilityLimits, max_recoverable_rate
+    except ImportError as exc:
+        return None, f"unavailable ({exc})"
+    limits = ViabilityLimits.from_configs(robot, controller_config)
+    result = max_recoverable_rate(
+        robot,
+        axis,
+        limits,
+        psi,
+        base_velocity=base_velocity,
+        base_acceleration=base_acceleration,
+        upper_body_offset=upper_body_offset,
+        upper_body_velocity=upper_body_velocity,
+        model=model,
+    )
+    value = result.psi_dot_max
+    status = str(result.status)
+    if value is None or not math.isfinite(float(value)):
+        return None, status
+    return float(value), status
+
+
+def recovery_ratio(
+    open_loop: dict[str, Any],
+    robot,
+    controller_config,
+    *,
+    fallback_axis: str | None = None,
+    model: str = "exact",
+    limit: LimitFunction = viability_limit,
+) -> dict[str, Any]:
+    """The recovery ratio of a push measured open loop (by
+    :func:`~toolbox.experiments.open_loop.open_loop_push`).
+
+    ``ratio`` = ψ̇ at the push end / the viability limit at the push-end state (ψ, base and upper-body
+    motion along the tilt direction); ``ratio_peak`` the same at the open-loop peak of ψ̇. The axis is
+    the one tilted about at the push end (else at the peak, else ``fallback_axis``, e.g. the
+    closed-loop run's). ``limit`` is :func:`viability_limit` or any function with its signature.
+    A limit that is missing, not positive or not finite gives ratio None with its status.
+    """
+    axis = open_loop.get("axis_end") or open_loop.get("axis_peak") or fallback_axis
+    out: dict[str, Any] = {"axis": axis, "limit": None, "limit_status": None, "ratio": None}
+    out.update({"limit_peak": None, "limit_peak_status": None, "ratio_peak": None})
+    if axis is None:
+        out["limit_status"] = "no tilt axis (the push never lifted the base)"
+        return out
+    motion = {k: open_loop.get(k, 0.0) for k in _MOTION}
+    value, status = limit(robot, controller_config, axis, float(open_loop["psi_end"]), **motion, model=model)
+    out["limit"], out["limit_status"] = value, status
+    if value is not None and value > 0.0:
+        out["ratio"] = float(open_loop["psi_dot_end"]) / value
+    if open_loop.get("psi_dot_peak") is not None and open_loop.get("peak_state"):
+        axis_p = open_loop.get("axis_peak") or axis
+        value, status = limit(
+            robot,
+            controller_config,
+            axis_p,
+            float(open_loop["psi_at_peak"]),
+            **open_loop["peak_state"],
+            model=model,
+        )
+        out["limit_peak"], out["limit_peak_status"] = value, status
+        if value is not None and value > 0.0:
+            out["ratio_peak"] = float(open_loop["psi_dot_peak"]) / value
+    return out
+
+
+_MOTION = ("base_velocity", "base_acceleration", "upper_body_offset", "upper_body_velocity")
+
+
+# --------------------------------------------------------------------------------------------------
+# The campaign worker and the report writer
+# --------------------------------------------------------------------------------------------------
+
+
+def execute_cell(payload: dict[str, Any], cell: CellSpec) -> dict[str, Any]:
+    """Search, measure and write one cell of the map (a campaign worker's job); returns its summary."""
+    from toolbox.experiments.campaign import _with_force, mpcs_for
+    from toolbox.experiments.open_loop import open_loop_push
+    from toolbox.experiments.runner import run_scenario, write_results
+    from toolbox.experiments.scenario import parse_scenario
+    from toolbox.model.robot import Robot
+
+    data, path, backend = payload["scenario"], Path(payload["path"]), payload["backend"]
+    results: dict[float, Any] = {}
+
+    def scenario_at(force: float):
+        return parse_scenario(_with_force(data, 0, force, None), path)
+
+    def outcome(force: float) -> bool:
+        sc = scenario_at(force)
+        results[force] = run_scenario(sc, backend=backend, mpcs=mpcs_for(sc))
+        return bool(results[force].summary["recovered"])
+
+    start = cell.search.impulse_start / cell.duration
+    search = largest_recovered(outcome, cell.search, start)
+    force = search.largest_recovered
+    shown = force if force is not None else min(results)  # nothing recovered: the weakest push tried
+    scenario = scenario_at(shown)
+    result = results[shown]
+    summary = result.summary
+    entry: dict[str, Any] = {
+        "cell": payload["run"]["name"].rsplit("__", 1)[0],
+        "duration": cell.duration,
+        "direction": cell.direction,
+        "speed": cell.speed,
+        "search": search.as_dict(),
+        "largest_force": force,
+        "open_loop": None,
+        "ratio": None,
+    }
+    if force is not None:
+        ol = open_loop_push(scenario, backend, peak_window=cell.peak_window)
+        entry["open_loop"] = ol
+        entry["ratio"] = recovery_ratio(
+            ol,
+            Robot(scenario.robot_config),
+            scenario.controller_config,
+            fallback_axis=summary.get("tilt_axis"),
+            model=cell.viability_model,
+        )
+    summary["run"] = payload["run"]["name"]
+    summary["spec_hash"] = payload["hash"]
+    summary["calibration"] = None
+    summary["push_force"] = [list(p["force"]) for p in scenario.data.get("pushes", [])]
+    summary["paper"] = {}
+    summary["recovery_map"] = entry
+    write_results(result, scenario, Path(payload["out"]))
+    return summary
+
+
+def write_report(summaries: list[dict[str, Any]], scenario: dict[str, Any], out: Path) -> None:
+    """``report.md``, ``report.html`` and ``report.png`` of a recovery map (``results.json`` is the
+    campaign's)."""
+    from toolbox import atomic
+    from toolbox.experiments.compare import _html
+    from toolbox.reports.recovery_map_report import recovery_map_report
+
+    md, png = recovery_map_report(summaries, scenario)
+    atomic.write_bytes(out / "report.png", png)
+    atomic.write_text(out / "report.html", _html(md, {"report.png": png}))
+    atomic.write_text(out / "report.md", md)
