@@ -5,6 +5,8 @@
 # half-sine the force fades while the controller already accelerates the base, so the tilt rate at the
 # end of the push is no longer its largest and the same psi_dot_d came with about twice the paper's
 # tilt (weak_2: psi_max 0.31 rad against the paper's 0.16; with constant pushes 0.14).
+# psi_dot_d is calibrated with the controller running, as the paper measures it; each row also reports
+# psi_dot_d open loop (the same push with the controller off), so controllers compare on the same pushes.
 name: fig8
 description: The push-recovery table of the paper's Fig. 8 (pushes from behind, standing still), reproduced.
 robot: ../configs/robots/pepper.yaml
@@ -15,6 +17,7 @@ pushes:
   - {force: [60.0, 0.0, 0.0], height: 0.9, start: 0.2, duration: 0.2, profile: constant}
 campaign:
   report: fig8
+  open_loop: true             # also psi_dot_d with the controller off (same push for every controller)
   runs:
     - name: weak_1
       overrides: {pushes: [{force: [60.0, 0.0, 0.0], height: 0.9, start: 0.2, duration: 0.2, profile: constant}]}

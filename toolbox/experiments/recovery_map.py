@@ -418,6 +418,7 @@ def execute_cell(payload: dict[str, Any], cell: CellSpec) -> dict[str, Any]:
             scenario.controller_config,
             fallback_axis=summary.get("tilt_axis"),
             model=cell.viability_model,
+            limit=viability_limit,
         )
     summary["run"] = payload["run"]["name"]
     summary["spec_hash"] = payload["hash"]

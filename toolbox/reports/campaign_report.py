@@ -77,11 +77,13 @@ def fig8_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> tu
         "",
         "Each row: the push force is found by bisection so that the tilt rate at the end of the push "
         "(ψ̇_d) matches the paper's, with the paper's push duration t_d; then the run is made and its "
-        "outcome compared. Numbers are *ours / paper's*.",
+        "outcome compared. Numbers are *ours / paper's*. ψ̇_d open loop: the same push with the "
+        "controller off (wheels holding their pre-push velocity, upper body held), the same for every "
+        "controller.",
         "",
-        "| row | t_d [s] | ψ̇_d [rad/s] | force [N] | recovered | l_r [m] | ḃ_m [m/s] | ψ_m [rad] | "
-        "ψ̇_i [rad/s] |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| row | t_d [s] | ψ̇_d [rad/s] | ψ̇_d open loop [rad/s] | force [N] | recovered | l_r [m] | "
+        "ḃ_m [m/s] | ψ_m [rad] | ψ̇_i [rad/s] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     notes = []
     for s in summaries:
@@ -93,7 +95,9 @@ def fig8_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> tu
         ]
         lines.append(
             f"| {s['run']} | {_fmt(s['t_d'])} | {_fmt(s['psi_dot_d'])} / {_fmt(paper.get('psi_dot_d'))} | "
-            f"{_fmt(_force(s), 1)} | {_fmt(s['recovered'])} | " + " | ".join(pair) + " |"
+            f"{_fmt(s.get('psi_dot_d_open_loop'))} | {_fmt(_force(s), 1)} | {_fmt(s['recovered'])} | "
+            + " | ".join(pair)
+            + " |"
         )
         if cal and not cal.get("converged", True):
             notes.append(
