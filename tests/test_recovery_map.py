@@ -148,8 +148,14 @@ def test_ratio_divides_by_the_limit_at_the_push_end_state(robot, controller):
     assert axis == "front" and psi == ol["psi_end"] and motion["base_velocity"] == pytest.approx(0.5)
     assert r["limit"] == pytest.approx(2.5 - 3.0 * ol["psi_end"] - 0.2)
     assert r["ratio"] == pytest.approx(ol["psi_dot_end"] / (2.5 - 3.0 * ol["psi_end"] - 0.2))
-    assert calls[1][1] == ol["psi_at_peak"]
-    assert r["ratio_peak"] == pytest.approx(ol["psi_dot_peak"] / r["limit_peak"])
+    # on the reduced plant the tilt rate falls after the push: the peak is the push end, not solved again
+    assert ol["t_peak"] == ol["t_end"] and len(calls) == 1 and r["ratio_peak"] == r["ratio"]
+    # a later peak (as on the rigid body) gets the limit at its own state
+    later = dict(ol, t_peak=ol["t_end"] + 0.1, psi_at_peak=0.2, psi_dot_peak=1.9, axis_peak="front")
+    later["peak_state"] = dict(ol["peak_state"], base_velocity=1.0)
+    r = recovery_ratio(later, robot, controller, limit=fake_limit)
+    assert calls[-1][:2] == ("front", 0.2) and calls[-1][2]["base_velocity"] == 1.0
+    assert r["ratio_peak"] == pytest.approx(1.9 / (2.5 - 0.6 - 0.4))
 
 
 def test_no_limit_gives_no_ratio(robot, controller):

@@ -31,13 +31,17 @@ Scenario file::
 
 from __future__ import annotations
 
+import json
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from toolbox.exceptions import ConfigError
 
 # Azimuth of the push force in the robot's base frame at t = 0, degrees (x forward, y left): a push
 # 'behind' comes from behind the robot and pushes it forward.
@@ -107,6 +111,13 @@ class RecoveryMapSpec(_Strict):
     peak_window: float = Field(
         default=0.2, ge=0.0, le=2.0, description="Open loop: window after the push end for the ψ̇ peak, s."
     )
+    viability_intervals: int | None = Field(
+        default=None,
+        ge=10,
+        le=2000,
+        description="Shooting intervals of the viability OCP (None: toolbox.viability's default); fewer "
+        "solve faster and give a slightly lower limit.",
+    )
     viability_model: str = Field(
         default="exact", description="Model of the viability limit (toolbox.viability)."
     )
@@ -136,6 +147,7 @@ class CellSpec(_Strict):
     speed: float = Field(description="Forward base speed before the push, m/s.")
     peak_window: float = Field(ge=0.0)
     viability_model: str = "exact"
+    viability_intervals: int | None = None
     search: SearchSpec = Field(default_factory=SearchSpec)
 
 
@@ -171,6 +183,7 @@ def cells(spec: RecoveryMapSpec, yaw: float = 0.0) -> list[tuple[str, dict[str, 
                     speed=speed,
                     peak_window=spec.peak_window,
                     viability_model=spec.viability_model,
+                    viability_intervals=spec.viability_intervals,
                     search=spec.search,
                 )
                 out.append((f"{direction}_t{duration:g}_v{speed:g}", overrides, cell))
@@ -290,32 +303,51 @@ def viability_limit(
     upper_body_offset: float = 0.0,
     upper_body_velocity: float = 0.0,
     model: str = "exact",
+    intervals: int | None = None,
 ) -> tuple[float | None, str]:
     """(largest recoverable ψ̇ in rad/s or None, status) at this state, from :mod:`toolbox.viability`.
 
-    The motion arguments are along the tilt direction of ``axis`` (see
-    :func:`toolbox.experiments.open_loop.state_along_axis`). Without the viability package the
-    status says so and the limit is None (the report shows no ratio rather than a made-up one).
+    The limits are the robot's (:meth:`ViabilityLimits.from_configs` about ``axis``: base velocity and
+    acceleration, the reach box along the tilt direction, the supervisor's touchdown bound). The motion
+    arguments are along the tilt direction of ``axis`` (see
+    :func:`toolbox.experiments.open_loop.state_along_axis`). A 'failed' solve, or no viability package,
+    gives None with the status (the report shows no ratio rather than a made-up one). Each solve
+    takes tens of seconds: results are kept per process for identical arguments.
     """
     try:
         from toolbox.viability import ViabilityLimits, max_recoverable_rate
     except ImportError as exc:
         return None, f"unavailable ({exc})"
-    limits = ViabilityLimits.from_configs(robot, controller_config)
-    result = max_recoverable_rate(
-        robot,
-        axis,
-        limits,
-        psi,
-        base_velocity=base_velocity,
-        base_acceleration=base_acceleration,
-        upper_body_offset=upper_body_offset,
-        upper_body_velocity=upper_body_velocity,
-        model=model,
+    motion = {
+        "base_velocity": float(base_velocity),
+        "base_acceleration": float(base_acceleration),
+        "upper_body_offset": float(upper_body_offset),
+        "upper_body_velocity": float(upper_body_velocity),
+    }
+    key = json.dumps(
+        [robot.config.model_dump(mode="json"), controller_config.supervisor.psi_dot_impact_limit, axis]
+        + [float(psi), motion, model, intervals],
+        sort_keys=True,
     )
+    if key in _LIMIT_CACHE:
+        return _LIMIT_CACHE[key]
+    limits = ViabilityLimits.from_configs(robot, controller_config, axis=axis)
+    extra = {} if intervals is None else {"intervals": intervals}
+    try:
+        result = max_recoverable_rate(robot, axis, limits, float(psi), **motion, model=model, **extra)
+    except ConfigError as exc:  # a state outside the problem's range (e.g. |b̄̈| above the limit)
+        return None, f"not posed: {exc}"
+    _LIMIT_CACHE[key] = _limit_of(result)
+    return _LIMIT_CACHE[key]
+
+
+_LIMIT_CACHE: dict[str, tuple[float | None, str]] = {}
+
+
+def _limit_of(result) -> tuple[float | None, str]:
     value = result.psi_dot_max
     status = str(result.status)
-    if value is None or not math.isfinite(float(value)):
+    if status == "failed" or value is None or not math.isfinite(float(value)):
         return None, status
     return float(value), status
 
@@ -328,6 +360,7 @@ def recovery_ratio(
     fallback_axis: str | None = None,
     model: str = "exact",
     limit: LimitFunction = viability_limit,
+    limit_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The recovery ratio of a push measured open loop (by
     :func:`~toolbox.experiments.open_loop.open_loop_push`).
@@ -335,33 +368,35 @@ def recovery_ratio(
     ``ratio`` = ψ̇ at the push end / the viability limit at the push-end state (ψ, base and upper-body
     motion along the tilt direction); ``ratio_peak`` the same at the open-loop peak of ψ̇. The axis is
     the one tilted about at the push end (else at the peak, else ``fallback_axis``, e.g. the
-    closed-loop run's). ``limit`` is :func:`viability_limit` or any function with its signature.
-    A limit that is missing, not positive or not finite gives ratio None with its status.
+    closed-loop run's). ``limit`` is :func:`viability_limit` or any function with its signature
+    (``limit_options``: more keyword arguments for it). The peak's limit is not solved again when the
+    peak is the push-end state. A limit that is missing, not positive or not finite gives ratio None
+    with its status. ``limit_time_s``: wall time spent in ``limit``.
     """
+    clock = time.perf_counter()
     axis = open_loop.get("axis_end") or open_loop.get("axis_peak") or fallback_axis
     out: dict[str, Any] = {"axis": axis, "limit": None, "limit_status": None, "ratio": None}
-    out.update({"limit_peak": None, "limit_peak_status": None, "ratio_peak": None})
+    out.update({"limit_peak": None, "limit_peak_status": None, "ratio_peak": None, "limit_time_s": 0.0})
     if axis is None:
         out["limit_status"] = "no tilt axis (the push never lifted the base)"
         return out
+    opts = {"model": model, **(limit_options or {})}
     motion = {k: open_loop.get(k, 0.0) for k in _MOTION}
-    value, status = limit(robot, controller_config, axis, float(open_loop["psi_end"]), **motion, model=model)
+    value, status = limit(robot, controller_config, axis, float(open_loop["psi_end"]), **motion, **opts)
     out["limit"], out["limit_status"] = value, status
     if value is not None and value > 0.0:
         out["ratio"] = float(open_loop["psi_dot_end"]) / value
+    axis_p = open_loop.get("axis_peak") or axis
     if open_loop.get("psi_dot_peak") is not None and open_loop.get("peak_state"):
-        axis_p = open_loop.get("axis_peak") or axis
-        value, status = limit(
-            robot,
-            controller_config,
-            axis_p,
-            float(open_loop["psi_at_peak"]),
-            **open_loop["peak_state"],
-            model=model,
-        )
-        out["limit_peak"], out["limit_peak_status"] = value, status
-        if value is not None and value > 0.0:
-            out["ratio_peak"] = float(open_loop["psi_dot_peak"]) / value
+        if open_loop.get("t_peak") == open_loop.get("t_end") and axis_p == axis:
+            out["limit_peak"], out["limit_peak_status"], out["ratio_peak"] = value, status, out["ratio"]
+        else:
+            psi_p = float(open_loop["psi_at_peak"])
+            value, status = limit(robot, controller_config, axis_p, psi_p, **open_loop["peak_state"], **opts)
+            out["limit_peak"], out["limit_peak_status"] = value, status
+            if value is not None and value > 0.0:
+                out["ratio_peak"] = float(open_loop["psi_dot_peak"]) / value
+    out["limit_time_s"] = time.perf_counter() - clock
     return out
 
 
@@ -419,6 +454,7 @@ def execute_cell(payload: dict[str, Any], cell: CellSpec) -> dict[str, Any]:
             fallback_axis=summary.get("tilt_axis"),
             model=cell.viability_model,
             limit=viability_limit,
+            limit_options={} if cell.viability_intervals is None else {"intervals": cell.viability_intervals},
         )
     summary["run"] = payload["run"]["name"]
     summary["spec_hash"] = payload["hash"]
