@@ -153,6 +153,12 @@ def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
             f"  {s['run']:<24} {outcome:<13} psi_dot_d {s['psi_dot_d']:.2f} psi_max {s['psi_max']:.3f} "
             f"impact {impact} l_r {s['l_r']:.2f}"
         )
+        cell = s.get("recovery_map")
+        if cell:
+            force = "-" if cell["largest_force"] is None else f"{cell['largest_force']:.1f} N"
+            ratio = (cell.get("ratio") or {}).get("ratio")
+            ratio_text = "-" if ratio is None else f"{ratio:.2f}"
+            print(f"  {'':<24} largest recovered push {force}, recovery ratio {ratio_text}")
     print(f"  wrote {out / 'report.md'}, {out / 'report.png'}, {out / 'results.json'}, {out / 'runs'}/")
     return 0
 

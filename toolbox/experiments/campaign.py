@@ -13,6 +13,9 @@ A scenario file becomes a campaign when it has a ``campaign`` section::
       grid:                         # or/and a Cartesian product of values at dotted paths
         pushes.0.force: [[40, 0, 0], [60, 0, 0]]
         pushes.0.duration: [0.2, 0.4]
+      open_loop: false              # true: every run also measures its push with the controller off
+      recovery_map: null            # or the cells of a recovery map (report: recovery_map), see
+                                    # toolbox.experiments.recovery_map
 
 Each finished run is written at once to ``<out>/runs/<run name>/`` (summary, log, plots; the summary
 last, with a hash of the run's specification). Re-running the campaign skips the runs whose summary
