@@ -114,7 +114,7 @@ class CampaignSpec(_Strict):
     @model_validator(mode="after")
     def _not_empty(self) -> CampaignSpec:
         if not self.runs and not self.grid and self.recovery_map is None:
-            raise ValueError("campaign needs 'runs', 'grid' or 'recovery_map'")
+            raise ValueError("campaign needs 'runs' or 'grid' (or 'recovery_map')")
         if (self.report == "recovery_map") != (self.recovery_map is not None):
             raise ValueError("report: recovery_map and a recovery_map section go together")
         for path, values in self.grid.items():
