@@ -13,7 +13,9 @@ A campaign with a ``recovery_map`` section (see :class:`RecoveryMapSpec`) makes 
 3. divides the open-loop tilt rate at the push end by the viability limit at that push-end state
    (:func:`recovery_ratio`: the largest recoverable ψ̇ at the push-end ψ with the push-end base and
    upper-body motion, from :mod:`toolbox.viability`, the exact two-mass model with the configured
-   limits): the **recovery ratio** (1 = the controller recovers everything the robot could);
+   limits): the **recovery ratio** (1 = the controller recovers everything the robot could). For
+   long pushes the controller acts during the push, so the open-loop push-end state can lie beyond
+   the viable region and the ratio exceed 1 (the report says so): it is the yardstick of short pushes;
 4. writes the recovered run at the largest force to ``<out>/runs/<cell>__<variant>/`` (summary with a
    ``recovery_map`` entry, log, plots); resume and the process pool are the campaign's.
 

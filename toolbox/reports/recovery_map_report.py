@@ -178,6 +178,13 @@ def _notes(label: str, variant: str, s: dict[str, Any]) -> list[str]:
     r = e.get("ratio") or {}
     if r.get("ratio") is None:
         out.append(f"{where} no ratio: viability limit {r.get('limit_status')!s}.")
+    elif r["ratio"] > 1.0:
+        ol_rate = (e.get("open_loop") or {}).get("psi_dot_end", 0.0)
+        out.append(
+            f"{where} ratio {r['ratio']:.2f} > 1: the controller already acted during the push (closed-loop "
+            f"ψ̇_d {s['psi_dot_d']:.2f} rad/s against {ol_rate:.2f} open loop), so the open-loop push-end "
+            "state is beyond what it had to recover from."
+        )
     ol = e.get("open_loop") or {}
     if ol.get("fell"):
         out.append(f"{where} open loop, the robot fell within the peak window.")
