@@ -13,6 +13,9 @@ A scenario file becomes a campaign when it has a ``campaign`` section::
       grid:                         # or/and a Cartesian product of values at dotted paths
         pushes.0.force: [[40, 0, 0], [60, 0, 0]]
         pushes.0.duration: [0.2, 0.4]
+      open_loop: false              # true: every run also measures its push with the controller off
+      recovery_map: null            # or the cells of a recovery map (report: recovery_map), see
+                                    # toolbox.experiments.recovery_map
 
 Each finished run is written at once to ``<out>/runs/<run name>/`` (summary, log, plots; the summary
 last, with the run's resume key, :func:`resume_key`). Re-running the campaign reuses the runs whose
@@ -44,6 +47,7 @@ from toolbox.experiments.campaign_spec import (
     RunSpec,
     load_campaign_spec,
 )
+from toolbox.experiments.scenario import mpcs_for, with_push_force
 
 
 def set_path(data: dict[str, Any], path: str, value: Any) -> None:
@@ -93,6 +97,16 @@ def expand_runs(base: dict[str, Any], spec: CampaignSpec) -> list[tuple[RunSpec,
             name = "grid_" + "_".join(label)
             d["name"] = name
             out.append((RunSpec(name=name), d))
+    if spec.recovery_map is not None:
+        from toolbox.experiments.recovery_map import cells
+
+        yaw = float((base.get("initial") or {}).get("yaw", 0.0))
+        for name, overrides, cell in cells(spec.recovery_map, yaw):
+            d = deep_merge(base, overrides)
+            d["name"] = name
+            out.append((RunSpec(name=name, recovery=cell), d))
+    if spec.open_loop:
+        out = [(run.model_copy(update={"open_loop": True}), d) for run, d in out]
     if spec.variants:
         expanded = []
         for vname, overrides in spec.variants.items():
@@ -189,33 +203,6 @@ def finished_summary(summary_path: Path, key: str, name: str) -> dict[str, Any] 
 # Worker side (runs in the process pool)
 # --------------------------------------------------------------------------------------------------
 
-_MPC_CACHE: dict[str, Any] = {}  # per worker process: MPCs condensed once per configuration
-
-
-def mpcs_for(scenario, backend_mpc: str | None = None):
-    """The MPCs of a scenario's robot and controller config, condensed once per process and config."""
-    from toolbox.control.controller import build_mpcs
-    from toolbox.model.robot import Robot
-
-    key = scenario.robot_config.model_dump_json() + scenario.controller_config.model_dump_json()
-    if key not in _MPC_CACHE:
-        _MPC_CACHE[key] = build_mpcs(Robot(scenario.robot_config), scenario.controller_config, backend_mpc)
-    return _MPC_CACHE[key]
-
-
-def _with_force(data: dict[str, Any], push: int, magnitude: float, duration: float | None) -> dict[str, Any]:
-    d = copy.deepcopy(data)
-    pushes = d.get("pushes") or []
-    if push >= len(pushes):
-        raise ConfigError(f"calibrate.push = {push}: the scenario has {len(pushes)} push(es)")
-    f = [float(v) for v in pushes[push]["force"]]
-    norm = math.sqrt(sum(v * v for v in f))
-    if norm == 0.0:
-        raise ConfigError(f"calibrate.push = {push}: the push force must give a direction (non-zero)")
-    pushes[push]["force"] = [v / norm * magnitude for v in f]
-    if duration is not None:
-        d["duration"] = duration
-    return d
 
 
 def calibrate_force(data: dict[str, Any], path: Path, cal: CalibrateSpec, backend: str) -> dict[str, Any]:
@@ -236,7 +223,7 @@ def calibrate_force(data: dict[str, Any], path: Path, cal: CalibrateSpec, backen
 
     def measure(force: float) -> float:
         """ψ̇_d with this force; a robot that falls before the push ends counts as too strong (+inf)."""
-        sc = parse_scenario(_with_force(data, cal.push, force, short), path)
+        sc = parse_scenario(with_push_force(data, cal.push, force, short), path)
         s = run_scenario(sc, backend=backend, mpcs=mpcs_for(sc)).summary
         return math.inf if s["fell"] else float(s["psi_dot_d"])
 
@@ -271,11 +258,15 @@ def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
     from toolbox.experiments.scenario import parse_scenario
 
     run = RunSpec.model_validate(payload["run"])
+    if run.recovery is not None:
+        from toolbox.experiments.recovery_map import execute_cell
+
+        return execute_cell(payload, run.recovery)
     data, path, backend = payload["scenario"], Path(payload["path"]), payload["backend"]
     calibration = None
     if run.calibrate is not None:
         calibration = calibrate_force(data, path, run.calibrate, backend)
-        data = _with_force(data, run.calibrate.push, calibration["force"], None)
+        data = with_push_force(data, run.calibrate.push, calibration["force"], None)
     scenario = parse_scenario(data, path)
     result = run_scenario(scenario, backend=backend, mpcs=mpcs_for(scenario))
     result.summary["run"] = run.name
@@ -283,6 +274,11 @@ def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
     result.summary["calibration"] = calibration
     result.summary["push_force"] = [list(p["force"]) for p in data.get("pushes", [])]
     result.summary["paper"] = dict(run.paper)
+    if run.open_loop:
+        from toolbox.experiments.open_loop import open_loop_push
+
+        result.summary["open_loop"] = open_loop_push(scenario, backend)
+        result.summary["psi_dot_d_open_loop"] = result.summary["open_loop"]["psi_dot_end"]
     write_results(result, scenario, Path(payload["out"]))
     return result.summary
 
@@ -406,6 +402,11 @@ def write_campaign_report(
 
     out.mkdir(parents=True, exist_ok=True)
     atomic.write_json(out / "results.json", summaries)
+    if spec.report == "recovery_map":
+        from toolbox.experiments.recovery_map import write_report
+
+        write_report(summaries, scenario, out)
+        return
     if spec.report == "fig8":
         md, png = fig8_report(summaries, scenario)
     elif spec.report == "comparison":

@@ -11,6 +11,7 @@ from typing import Any, Literal
 from pydantic import Field, ValidationError, model_validator
 
 from toolbox.exceptions import ConfigError
+from toolbox.experiments.recovery_map_spec import CellSpec, RecoveryMapSpec
 from toolbox.model.config import _format_validation_error, validate_strict
 from toolbox.model.strict import Strict as _Strict
 
@@ -47,6 +48,12 @@ class RunSpec(_Strict):
     overrides: dict[str, Any] = Field(default_factory=dict, description="Deep-merged into the scenario.")
     calibrate: CalibrateSpec | None = Field(default=None, description="Force calibration before the run.")
     paper: dict[str, float | None] = Field(default_factory=dict, description="Reference numbers for reports.")
+    open_loop: bool = Field(
+        default=False,
+        description="Also measure the push with the controller off (summary 'open_loop', "
+        "'psi_dot_d_open_loop'; see toolbox.experiments.open_loop).",
+    )
+    recovery: CellSpec | None = Field(default=None, description="A recovery-map cell (set by recovery_map).")
 
 
 class CampaignSpec(_Strict):
@@ -67,12 +74,22 @@ class CampaignSpec(_Strict):
         "deep-merged last (e.g. {linear: {}, baseline: {controller_overrides: {supervisor: "
         "{enabled: false}}}}).",
     )
-    report: Literal["table", "fig8", "comparison"] = Field(default="table")
+    report: Literal["table", "fig8", "comparison", "recovery_map"] = Field(default="table")
+    open_loop: bool = Field(
+        default=False, description="Every run also measures its push open loop (RunSpec.open_loop)."
+    )
+    recovery_map: RecoveryMapSpec | None = Field(
+        default=None,
+        description="Largest recovered push per duration × direction × speed and the recovery ratio "
+        "(see toolbox.experiments.recovery_map); use with report: recovery_map.",
+    )
 
     @model_validator(mode="after")
     def _not_empty(self) -> CampaignSpec:
-        if not self.runs and not self.grid:
-            raise ValueError("campaign needs 'runs' or 'grid'")
+        if not self.runs and not self.grid and self.recovery_map is None:
+            raise ValueError("campaign needs 'runs' or 'grid' (or 'recovery_map')")
+        if (self.report == "recovery_map") != (self.recovery_map is not None):
+            raise ValueError("report: recovery_map and a recovery_map section go together")
         for path, values in self.grid.items():
             if not values:
                 raise ValueError(f"campaign.grid.{path} must list at least one value")

@@ -21,7 +21,6 @@ embedded) and the PNG figures.
 
 from __future__ import annotations
 
-import base64
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +35,7 @@ from toolbox.exceptions import ToolboxError
 from toolbox.model.config import AXIS_NAMES
 from toolbox.model.equations import tilt_dynamics_exact, tilt_relation_coefficients
 from toolbox.model.robot import Robot
+from toolbox.reports.html import markdown_html
 
 
 @dataclass(frozen=True)
@@ -447,7 +447,7 @@ def write_comparison(result: dict[str, Any], out: Path, title: str, backend: str
     ]
     md = "\n".join(lines)
     atomic.write_text(out / "report.md", md)
-    atomic.write_text(out / "report.html", _html(md, figs))
+    atomic.write_text(out / "report.html", markdown_html(md, figs))
     atomic.write_json(out / "compare.json", {"summary": summary, **result})
     return {"report": out / "report.md", "html": out / "report.html", "data": out / "compare.json"}
 
@@ -488,49 +488,6 @@ def _conclusions(s: dict[str, Any]) -> list[str]:
     return out or ["- Not enough tilted, unpushed samples to compare (push harder or longer)."]
 
 
-def _html(md: str, figs: dict[str, bytes]) -> str:
-    """A self-contained HTML version of the Markdown report (tables and figures embedded)."""
-    body, in_table = [], False
-    for line in md.splitlines():
-        if line.startswith("|"):
-            cells = [c.strip() for c in line.strip("|").split("|")]
-            if set("".join(cells)) <= set("-: "):
-                continue
-            if not in_table:
-                body.append("<table>")
-                in_table = True
-                body.append("<tr>" + "".join(f"<th>{c}</th>" for c in cells) + "</tr>")
-            else:
-                body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-            continue
-        if in_table:
-            body.append("</table>")
-            in_table = False
-        if line.startswith("!["):
-            name = line[line.index("(") + 1 : line.index(")")]
-            data = base64.b64encode(figs[name]).decode()
-            body.append(f'<p><img alt="{name}" src="data:image/png;base64,{data}"></p>')
-        elif line.startswith("## "):
-            body.append(f"<h2>{line[3:]}</h2>")
-        elif line.startswith("# "):
-            body.append(f"<h1>{line[2:]}</h1>")
-        elif line.startswith("- "):
-            body.append(f"<li>{line[2:]}</li>")
-        elif line.strip():
-            body.append(f"<p>{line}</p>")
-    if in_table:
-        body.append("</table>")
-    style = (
-        "body{font-family:sans-serif;max-width:60em;margin:2em auto}table{border-collapse:collapse}"
-        "td,th{border:1px solid #999;padding:0.2em 0.6em}img{max-width:100%}"
-    )
-    return (
-        f"<!doctype html><html><head><meta charset='utf-8'><style>{style}</style></head><body>"
-        + "\n".join(body)
-        + "</body></html>\n"
-    )
-
-
 def run_comparison(
     scenario,
     backend: str = "pybullet",
@@ -560,7 +517,7 @@ def run_comparison(
         from tqdm import tqdm
 
         iterator = tqdm(items, desc="compare", unit="run")
-    from toolbox.experiments.campaign import mpcs_for
+    from toolbox.experiments.scenario import mpcs_for
 
     for name, sc in iterator:
         # MPCs condensed once per configuration (campaign variants have different controller configs)
@@ -602,5 +559,5 @@ def _append_closed_loop(scenario, backend: str, out: Path, progress: bool) -> di
         for name in ("prediction_error.png", "impact_estimators.png", "recovery_maps.png")
     }
     atomic.write_text(out / "report.md", md)
-    atomic.write_text(out / "report.html", _html(md, figs))
+    atomic.write_text(out / "report.html", markdown_html(md, figs))
     return {"closed_loop": out / "closed_loop" / "results.json"}

@@ -21,6 +21,7 @@ Forces are in the world frame (N), heights above the ground (m), times in s.
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -145,3 +146,35 @@ def load_scenario(path: str | Path) -> Scenario:
     """Load and validate ``path``; raises :class:`~toolbox.exceptions.ConfigError` with one line."""
     p = Path(path)
     return parse_scenario(read_yaml(p), p)
+
+_MPC_CACHE: dict[str, Any] = {}  # per worker process: MPCs condensed once per configuration
+
+
+def mpcs_for(scenario, backend_mpc: str | None = None):
+    """The MPCs of a scenario's robot and controller config, condensed once per process and config."""
+    from toolbox.control.controller import build_mpcs
+    from toolbox.model.robot import Robot
+
+    key = scenario.robot_config.model_dump_json() + scenario.controller_config.model_dump_json()
+    if key not in _MPC_CACHE:
+        _MPC_CACHE[key] = build_mpcs(Robot(scenario.robot_config), scenario.controller_config, backend_mpc)
+    return _MPC_CACHE[key]
+
+
+def with_push_force(
+    data: dict[str, Any], push: int, magnitude: float, duration: float | None
+) -> dict[str, Any]:
+    """A copy of the scenario data ``data`` whose push ``push`` has the force magnitude ``magnitude`` (N,
+    same direction) and, if given, the run ``duration`` (s)."""
+    d = copy.deepcopy(data)
+    pushes = d.get("pushes") or []
+    if push >= len(pushes):
+        raise ConfigError(f"calibrate.push = {push}: the scenario has {len(pushes)} push(es)")
+    f = [float(v) for v in pushes[push]["force"]]
+    norm = math.sqrt(sum(v * v for v in f))
+    if norm == 0.0:
+        raise ConfigError(f"calibrate.push = {push}: the push force must give a direction (non-zero)")
+    pushes[push]["force"] = [v / norm * magnitude for v in f]
+    if duration is not None:
+        d["duration"] = duration
+    return d
