@@ -317,7 +317,9 @@ class SolverConfig(_Strict):
         default=1e9,
         gt=1.0,
         description="Largest accepted condition number of the tilt matrix of (16); larger (N, T) pairs "
-        "are refused because its inverse amplifies rounding errors.",
+        "are refused because its inverse amplifies rounding errors. Values above 3e7 have no effect: the "
+        "tilt MPC refuses such pairs anyway (toolbox.model.prediction.TILT_CONDITION_LIMIT, the measured "
+        "limit of double precision for the tilt QP).",
     )
 
 
