@@ -19,6 +19,11 @@ Mode specifics:
 * 'tilt': the plan is along the tilt direction; the motion along the tilt axis is held still (its
   velocity command is brought to zero at the acceleration limit);
 * 'fallen': no MPC; the base is stopped at the acceleration limit and the upper body held.
+
+With ``command.base_velocity_time_constant`` τ > 0 the base velocity command of the MPC modes is not the
+reference's velocity but the command that makes a first-order velocity loop of time constant τ reach
+it at the end of the period from the measured velocity (:func:`toolbox.control.lag.lag_command`); the
+upper-body command stays the reference's offset velocity.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from toolbox.control.impact import ImpactPrediction, make_impact_estimator
+from toolbox.control.lag import lag_command
 from toolbox.control.supervisor import FALLEN, LANDING, NO_TILT, TILT, Supervisor
 from toolbox.model.config import AXIS_NAMES, ControllerConfig
 from toolbox.model.robot import Robot
@@ -190,6 +196,7 @@ class Controller:
             else:
                 plan = self.mpcs[("tilt", axis)].solve(mpc_state)
                 command = self._apply_tilt(plan, mpc_state, dt)
+            command = self._compensate_lag(command, mpc_state.b[:, 1], dt)
         return ControlOutput(t, command, state, axis, plan, decision.impact, time.perf_counter() - t0)
 
     # ----------------------------------------------------------------------------------------------
@@ -235,6 +242,18 @@ class Controller:
         self._b.x[:, 2] = dv / dt
         self._c.x = self._b.x.copy() + (self._c.x - self._b.x) * np.array([1.0, 0.0, 0.0])
         return self._command(0.0)
+
+    def _compensate_lag(self, command: Command, v0: np.ndarray, dt: float) -> Command:
+        """The base command that reaches the reference's velocity through the wheels' loop (τ > 0)."""
+        tau = self.config.command.base_velocity_time_constant
+        if tau <= 0.0:
+            return command
+        amax = self.robot.limits.base_acceleration
+        target = command.base_velocity
+        vb = np.array([lag_command(float(v0[i]), float(target[i]), dt, tau, amax) for i in range(2)])
+        return Command(
+            base_velocity=vb, yaw_rate=command.yaw_rate, upper_body_velocity=command.upper_body_velocity
+        )
 
     def _command(self, yaw_rate: float) -> Command:
         vb = self._b.x[:, 1].copy()

@@ -321,6 +321,23 @@ class SolverConfig(_Strict):
     )
 
 
+class CommandSection(_Strict):
+    """How the first period of a plan becomes the velocity command (the wheels' velocity loop)."""
+
+    base_velocity_time_constant: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=1.0,
+        allow_inf_nan=False,
+        description="τ of the wheels' velocity loop the base command compensates, s. 0 (default, the "
+        "paper's controller): the command is the planned velocity, so a loop of time constant τ realises "
+        "only 1 − e^(−dt/τ) of each period's planned change (63 % for τ = resolve_period). > 0: the "
+        "command inverts the loop b̄̈ = clip((v_cmd − b̄̇)/τ, ±base_acceleration) over one period "
+        "(toolbox.control.lag), so that the planned velocity is reached at the end of the period. "
+        "The reduced plant's loop has τ 0.02 s, PyBullet's PI wheel loop about 0.019 s.",
+    )
+
+
 class ControllerConfig(_Strict):
     """Horizon, periods, weights, supervisor thresholds and solver of the MPC controller."""
 
@@ -334,6 +351,9 @@ class ControllerConfig(_Strict):
     landing: LandingSection
     supervisor: SupervisorConfig
     solver: SolverConfig = Field(default_factory=SolverConfig)
+    command: CommandSection = Field(
+        default_factory=CommandSection, description="The velocity command of each period."
+    )
 
     @model_validator(mode="after")
     def _periods(self) -> ControllerConfig:

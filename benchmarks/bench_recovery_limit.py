@@ -1,0 +1,178 @@
+"""The largest push each controller recovers, side by side, found by bisection on the force.
+
+For every controller config given (default: ``configs/controllers/paper.yaml`` and
+``configs/controllers/recovery.yaml``) and every case (a constant push at 0.9 m on a standing robot,
+starting at t = 0.2 s; duration and direction per case), the force magnitude is bisected between a
+recovered and a fallen run until the bracket is narrower than ``--tolerance`` N. Printed per case and
+controller: the largest recovered force, ψ̇ at the end of that push (the run's ``psi_dot_d``, controller
+running), the touchdown rate of that run, the smallest force that is not recovered, and the recovery
+ratio ψ̇_d / ψ̇_viable.
+
+ψ̇_viable is the largest recoverable tilt rate of the exact two-mass model from the push-end state. It
+is known here only for the 0.05 s push from behind: **2.05 rad/s**, an offline optimal-control result
+(ψ = 0.035 rad, robot at rest, ``pepper.yaml``, v 2 m/s, a 4 m/s², no base-jerk bound, reach ±0.10 m,
+touchdown ≤ 0.8 rad/s), used as a constant until ``toolbox viability`` computes it; the other cases
+print no ratio.
+
+A run counts as recovered when the summary says so (not fallen, back in 'no_tilt' on three wheels at the
+end). Runs last ``--duration`` s (default 4).
+
+    python benchmarks/bench_recovery_limit.py                       # reduced plant, 0.05 s from behind
+    python benchmarks/bench_recovery_limit.py --cases all           # + 0.2/0.5 s, side, diagonal
+    python benchmarks/bench_recovery_limit.py --backend pybullet    # the behind case on PyBullet
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from toolbox.experiments.campaign import mpcs_for  # noqa: E402
+from toolbox.experiments.runner import run_scenario  # noqa: E402
+from toolbox.experiments.scenario import parse_scenario  # noqa: E402
+
+VIABLE_BEHIND_005 = 2.05
+"""rad/s: offline optimal-control limit from the end of the 0.05 s push from behind (module docstring)."""
+
+DIRECTIONS = {"behind": (1.0, 0.0), "side": (0.0, 1.0), "diagonal": (math.sqrt(0.5), math.sqrt(0.5))}
+CASES = {
+    "behind_0.05": ("behind", 0.05),
+    "behind_0.2": ("behind", 0.2),
+    "behind_0.5": ("behind", 0.5),
+    "side_0.05": ("side", 0.05),
+    "diagonal_0.05": ("diagonal", 0.05),
+}
+START, HEIGHT = 0.2, 0.9
+
+
+def scenario_data(controller: Path, direction: str, duration: float, force: float, run_time: float) -> dict:
+    """The scenario of one trial (standing, one constant push at 0.9 m from ``START``)."""
+    ux, uy = DIRECTIONS[direction]
+    return {
+        "name": f"limit_{direction}_{duration:g}",
+        "robot": str(ROOT / "configs/robots/pepper.yaml"),
+        "controller": str(controller.resolve()),
+        "duration": run_time,
+        "pushes": [
+            {"force": [force * ux, force * uy, 0.0], "height": HEIGHT, "start": START, "duration": duration}
+        ],
+    }
+
+
+def trial(controller: Path, direction: str, duration: float, force: float, backend: str, run_time: float):
+    """(recovered, psi_dot_d, psi_dot_impact) of one run."""
+    sc = parse_scenario(scenario_data(controller, direction, duration, force, run_time), ROOT / "scenarios")
+    s = run_scenario(sc, backend=backend, mpcs=mpcs_for(sc)).summary
+    return bool(s["recovered"]), float(s["psi_dot_d"]), s["psi_dot_impact"]
+
+
+def bisect(
+    controller: Path,
+    direction: str,
+    duration: float,
+    backend: str,
+    lo: float,
+    hi: float,
+    tolerance: float,
+    run_time: float,
+) -> dict:
+    """Largest recovered force in [lo, hi] by bisection (lo must recover, hi must not; else widened)."""
+    ok_lo = trial(controller, direction, duration, lo, backend, run_time)
+    n = 1
+    while not ok_lo[0] and lo > 5.0:
+        hi, lo = lo, lo / 2
+        ok_lo = trial(controller, direction, duration, lo, backend, run_time)
+        n += 1
+    bad_hi = trial(controller, direction, duration, hi, backend, run_time)
+    n += 1
+    while bad_hi[0] and hi < 5000.0:
+        lo, ok_lo, hi = hi, bad_hi, hi * 1.5
+        bad_hi = trial(controller, direction, duration, hi, backend, run_time)
+        n += 1
+    while hi - lo > tolerance:
+        mid = 0.5 * (lo + hi)
+        r = trial(controller, direction, duration, mid, backend, run_time)
+        n += 1
+        if r[0]:
+            lo, ok_lo = mid, r
+        else:
+            hi, bad_hi = mid, r
+    return {
+        "force": lo,
+        "psi_dot_d": ok_lo[1],
+        "impact": ok_lo[2],
+        "fails_at": hi,
+        "fails_psi_dot_d": bad_hi[1],
+        "trials": n,
+        "recovered_lo": ok_lo[0],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument(
+        "--controllers",
+        nargs="+",
+        type=Path,
+        default=[ROOT / "configs/controllers/paper.yaml", ROOT / "configs/controllers/recovery.yaml"],
+    )
+    ap.add_argument("--backend", default="reduced", choices=["reduced", "pybullet"])
+    ap.add_argument(
+        "--cases", nargs="+", default=["behind_0.05"], help=f"cases among {sorted(CASES)} or 'all'"
+    )
+    ap.add_argument("--tolerance", type=float, default=5.0, help="width of the final force bracket, N")
+    ap.add_argument("--low", type=float, default=150.0, help="first recovered guess, N")
+    ap.add_argument("--high", type=float, default=600.0, help="first fallen guess, N")
+    ap.add_argument("--duration", type=float, default=4.0, help="simulated time of each run, s")
+    args = ap.parse_args(argv)
+    cases = sorted(CASES) if args.cases == ["all"] else args.cases
+    for c in cases:
+        if c not in CASES:
+            ap.error(f"--cases: {c!r} is not one of {sorted(CASES)} or 'all'")
+    print(
+        f"backend {args.backend}; constant pushes at {HEIGHT} m from {START} s; bracket {args.tolerance} N"
+    )
+    print(
+        f"viability limit: {VIABLE_BEHIND_005} rad/s for behind_0.05 (offline OCP constant)"
+    )
+    header = (
+        f"{'case':<14} {'controller':<14} {'F_rec [N]':>9} {'psi_dot_d':>9} {'ratio':>6} "
+        f"{'impact':>7} {'F_fail [N]':>10} {'trials':>6} {'wall [s]':>8}"
+    )
+    print(header)
+    print("-" * len(header))
+    for case in cases:
+        direction, duration = CASES[case]
+        # 0.05 s pushes need forces ~5x those of 0.2-0.5 s pushes
+        scale = 1.0 if duration <= 0.05 else 0.25
+        for ctrl in args.controllers:
+            t0 = time.perf_counter()
+            r = bisect(
+                ctrl,
+                direction,
+                duration,
+                args.backend,
+                args.low * scale,
+                args.high * scale,
+                args.tolerance * (1.0 if scale == 1.0 else 0.5),
+                args.duration,
+            )
+            wall = time.perf_counter() - t0
+            ratio = r["psi_dot_d"] / VIABLE_BEHIND_005 if case == "behind_0.05" else float("nan")
+            impact = "-" if r["impact"] is None else f"{r['impact']:.2f}"
+            print(
+                f"{case:<14} {ctrl.stem:<14} {r['force']:9.1f} {r['psi_dot_d']:9.3f} {ratio:6.3f} "
+                f"{impact:>7} {r['fails_at']:10.1f} {r['trials']:6d} {wall:8.1f}",
+                flush=True,
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
