@@ -5,8 +5,10 @@ For every controller config given (default: ``configs/controllers/paper.yaml`` a
 starting at t = 0.2 s; duration and direction per case), the force magnitude is bisected between a
 recovered and a fallen run until the bracket is narrower than ``--tolerance`` N. Printed per case and
 controller: the largest recovered force, ψ̇ at the end of that push (the run's ``psi_dot_d``, controller
-running), the touchdown rate of that run, the smallest force that is not recovered, and the recovery
-ratio ψ̇_d / ψ̇_viable.
+running), the touchdown rate of that run, the smallest force that is not recovered, the recovery
+ratio ψ̇_d / ψ̇_viable, and the open-loop ψ̇ at the end of that push (controller off, the wheels
+holding: the same number for every controller at the same force; a push measure only, no ratio: the
+closed loop already acts during the push, so this state is not the one the limit starts from).
 
 ψ̇_viable is the largest recoverable tilt rate of the exact two-mass model from the push-end state. It
 is known here only for the 0.05 s push from behind: **2.05 rad/s**, an offline optimal-control result
@@ -70,6 +72,25 @@ def trial(controller: Path, direction: str, duration: float, force: float, backe
     sc = parse_scenario(scenario_data(controller, direction, duration, force, run_time), ROOT / "scenarios")
     s = run_scenario(sc, backend=backend, mpcs=mpcs_for(sc)).summary
     return bool(s["recovered"]), float(s["psi_dot_d"]), s["psi_dot_impact"]
+
+
+def open_loop_psi_dot(direction: str, duration: float, force: float, backend: str) -> float:
+    """ψ̇ at the end of the same push with the controller off (zero commands: the wheels hold), rad/s."""
+    from toolbox.experiments.runner import make_plant
+    from toolbox.model.config import load_robot
+    from toolbox.model.robot import Robot
+    from toolbox.plants.base import Command, Push
+
+    robot = Robot(load_robot(ROOT / "configs/robots/pepper.yaml"))
+    options = {"estimator": False} if backend == "pybullet" else {}
+    plant = make_plant(backend, robot, **options)
+    ux, uy = DIRECTIONS[direction]
+    pushes = [Push((force * ux, force * uy, 0.0), HEIGHT, START, duration, "constant")]
+    plant.reset()
+    dt = 0.01
+    for _ in range(int(round((START + duration) / dt))):
+        plant.step(Command(), dt, pushes)
+    return float(plant.truth().psi_dot)
 
 
 def bisect(
@@ -143,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     header = (
         f"{'case':<14} {'controller':<14} {'F_rec [N]':>9} {'psi_dot_d':>9} {'ratio':>6} "
-        f"{'impact':>7} {'F_fail [N]':>10} {'trials':>6} {'wall [s]':>8}"
+        f"{'impact':>7} {'F_fail [N]':>10} {'psi_d_ol':>8} {'trials':>6} {'wall [s]':>8}"
     )
     print(header)
     print("-" * len(header))
@@ -166,9 +187,10 @@ def main(argv: list[str] | None = None) -> int:
             wall = time.perf_counter() - t0
             ratio = r["psi_dot_d"] / VIABLE_BEHIND_005 if case == "behind_0.05" else float("nan")
             impact = "-" if r["impact"] is None else f"{r['impact']:.2f}"
+            ol = open_loop_psi_dot(direction, duration, r["force"], args.backend)
             print(
                 f"{case:<14} {ctrl.stem:<14} {r['force']:9.1f} {r['psi_dot_d']:9.3f} {ratio:6.3f} "
-                f"{impact:>7} {r['fails_at']:10.1f} {r['trials']:6d} {wall:8.1f}",
+                f"{impact:>7} {r['fails_at']:10.1f} {ol:8.3f} {r['trials']:6d} {wall:8.1f}",
                 flush=True,
             )
     return 0

@@ -17,7 +17,9 @@ Mode specifics:
 
 * 'no_tilt', 'landing': x and y from the plan (world frame);
 * 'tilt': the plan is along the tilt direction; the motion along the tilt axis is held still (its
-  velocity command is brought to zero at the acceleration limit);
+  velocity command is brought to zero at the acceleration limit); with ``command.tilt_acceleration:
+  first_sample`` the reference along the tilt direction takes the plan's acceleration at its first
+  sample (t + T) at once, held over the period, instead of integrating the first jerk;
 * 'fallen': no MPC; the base is stopped at the acceleration limit and the upper body held.
 
 With ``command.base_velocity_time_constant`` τ > 0 the base velocity command of the MPC modes is not the
@@ -221,9 +223,15 @@ class Controller:
         u = np.array([math.cos(phi), math.sin(phi)])  # tilt direction (world)
         w = np.array([-u[1], u[0]])  # along the tilt axis
         amax = self.robot.limits.base_acceleration
+        first_sample = self.config.command.tilt_acceleration == "first_sample"
         new = []
         for x0, jerk in ((s.b, plan.trajectories["jerk_b"][0]), (s.c, plan.trajectories["jerk_c"][0])):
-            along_u = _integrate((u @ x0)[None, :], np.array([jerk]), dt)[0]
+            xu = u @ x0
+            if first_sample:  # the plan's acceleration at t + T, held over the period
+                acc = xu[2] + jerk * self.config.sampling_period
+                along_u = np.array([xu[0] + xu[1] * dt + acc * dt**2 / 2, xu[1] + acc * dt, acc])
+            else:
+                along_u = _integrate(xu[None, :], np.array([jerk]), dt)[0]
             # along the axis: hold still, i.e. bring the velocity to zero at the acceleration limit
             pw, vw = w @ x0[:, 0], w @ x0[:, 1]
             dv = -math.copysign(min(abs(vw), amax * dt), vw)

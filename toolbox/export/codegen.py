@@ -54,6 +54,7 @@ from toolbox.control.impact import (
     PaperImpactEstimator,
     make_impact_estimator,
 )
+from toolbox.control.lag import BISECTION_STEPS as LAG_BISECTION_STEPS
 from toolbox.control.supervisor import _TIME_EPS, STATES, Supervisor
 from toolbox.exceptions import ToolboxError
 from toolbox.export import cabi
@@ -807,6 +808,11 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
         time_eps=c_double(_TIME_EPS),
         dt=c_double(ctrl.resolve_period),
         base_acceleration=c_double(robot.limits.base_acceleration),
+        sampling_period=c_double(ctrl.sampling_period),
+        has_lag=int(ctrl.command.base_velocity_time_constant > 0.0),
+        lag_tau=c_double(ctrl.command.base_velocity_time_constant),
+        lag_bisection_steps=LAG_BISECTION_STEPS,
+        tilt_first_sample=int(ctrl.command.tilt_acceleration == "first_sample"),
         feasibility_check=c_double(ctrl.solver.feasibility_check),
         N_PARAM=N_PARAMETERS,
         param_defines="\n".join(offsets),

@@ -336,6 +336,16 @@ class CommandSection(_Strict):
         "(toolbox.control.lag), so that the planned velocity is reached at the end of the period. "
         "The reduced plant's loop has τ 0.02 s, PyBullet's PI wheel loop about 0.019 s.",
     )
+    tilt_acceleration: Literal["first_jerk", "first_sample"] = Field(
+        default="first_jerk",
+        description="How the tilt plan's first period is applied along the tilt direction. 'first_jerk' "
+        "(default, the paper's): the reference integrates the plan's first jerk over the period, so its "
+        "acceleration only ramps toward the plan's acceleration at the first sample t + T (from 0 to "
+        "the 4 m/s² limit in 0.1 s at T = 0.1 s, re-planned every period: the closed loop reaches the "
+        "limit after ~0.4 s). 'first_sample': the reference takes the plan's acceleration at its first "
+        "sample at once and holds it over the period (the wheels' velocity loop can step the base "
+        "acceleration; the plan's jerk pieces of length T cannot). No-tilt and landing are unchanged.",
+    )
 
 
 class ControllerConfig(_Strict):
