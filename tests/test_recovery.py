@@ -76,7 +76,7 @@ def test_the_paper_controller_does_not_compensate_and_the_options_are_validated(
         load_controller(bad)
 
 
-def _push_run(controller: str, force: float):
+def _push_run(controller: str, force: float, mpcs=None):
     data = {
         "name": "push_from_behind",
         "robot": str(ROBOT_YAML),
@@ -84,12 +84,12 @@ def _push_run(controller: str, force: float):
         "duration": 3.0,
         "pushes": [{"force": [force, 0.0, 0.0], "height": 0.9, "start": 0.2, "duration": 0.05}],
     }
-    return run_scenario(parse_scenario(data, SCENARIOS), backend="reduced").summary
+    return run_scenario(parse_scenario(data, SCENARIOS), backend="reduced", mpcs=mpcs).summary
 
 
-def test_the_recovery_controller_recovers_a_push_the_paper_controller_does_not():
+def test_the_recovery_controller_recovers_a_push_the_paper_controller_does_not(paper_mpcs):
     """0.05 s at 0.9 m from behind, 340 N: the paper controller falls from 280 N on (bisection, README)."""
-    paper = _push_run(str(PAPER_YAML), 340.0)
+    paper = _push_run(str(PAPER_YAML), 340.0, paper_mpcs)
     recovery = _push_run(str(RECOVERY_YAML), 340.0)
     assert paper["fell"] and not paper["recovered"]
     assert recovery["recovered"] and not recovery["fell"]
