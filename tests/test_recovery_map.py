@@ -280,7 +280,8 @@ def test_fig8_rows_also_report_the_push_measured_open_loop(tmp_path):
 
     plant = ReducedPlant(Robot(load_robot(ROOT / "configs" / "robots" / "pepper.yaml")))
     plant.reset()
-    direct = plant.step(Command(), 0.62, [Push(force=(60.0, 0.0, 0.0), height=0.9, start=0.2033, duration=0.4)])
+    push = Push(force=(60.0, 0.0, 0.0), height=0.9, start=0.2033, duration=0.4)
+    direct = plant.step(Command(), 0.62, [push])
     assert s["psi_dot_d_open_loop"] == pytest.approx(direct.psi_dot, abs=1e-9)
     # the controller works against a long push: less tilt rate at its end than with the controller off
     assert s["psi_dot_d"] < s["psi_dot_d_open_loop"] - 0.05

@@ -17,8 +17,15 @@ Mode specifics:
 
 * 'no_tilt', 'landing': x and y from the plan (world frame);
 * 'tilt': the plan is along the tilt direction; the motion along the tilt axis is held still (its
-  velocity command is brought to zero at the acceleration limit);
+  velocity command is brought to zero at the acceleration limit); with ``command.tilt_acceleration:
+  first_sample`` the reference along the tilt direction takes the plan's acceleration at its first
+  sample (t + T) at once, held over the period, instead of integrating the first jerk;
 * 'fallen': no MPC; the base is stopped at the acceleration limit and the upper body held.
+
+With ``command.base_velocity_time_constant`` τ > 0 the base velocity command of the MPC modes is not the
+reference's velocity but the command that makes a first-order velocity loop of time constant τ reach
+it at the end of the period from the measured velocity (:func:`toolbox.control.lag.lag_command`); the
+upper-body command stays the reference's offset velocity.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from toolbox.control.impact import ImpactPrediction, make_impact_estimator
+from toolbox.control.lag import lag_command
 from toolbox.control.supervisor import FALLEN, LANDING, NO_TILT, TILT, Supervisor
 from toolbox.control.types import Command, PlantState
 from toolbox.model.config import AXIS_NAMES, ControllerConfig
@@ -190,6 +198,7 @@ class Controller:
             else:
                 plan = self.mpcs[("tilt", axis)].solve(mpc_state)
                 command = self._apply_tilt(plan, mpc_state, dt)
+            command = self._compensate_lag(command, mpc_state.b[:, 1], dt)
         return ControlOutput(t, command, state, axis, plan, decision.impact, time.perf_counter() - t0)
 
     # ----------------------------------------------------------------------------------------------
@@ -214,9 +223,15 @@ class Controller:
         u = np.array([math.cos(phi), math.sin(phi)])  # tilt direction (world)
         w = np.array([-u[1], u[0]])  # along the tilt axis
         amax = self.robot.limits.base_acceleration
+        first_sample = self.config.command.tilt_acceleration == "first_sample"
         new = []
         for x0, jerk in ((s.b, plan.trajectories["jerk_b"][0]), (s.c, plan.trajectories["jerk_c"][0])):
-            along_u = _integrate((u @ x0)[None, :], np.array([jerk]), dt)[0]
+            xu = u @ x0
+            if first_sample:  # the plan's acceleration at t + T, held over the period
+                acc = xu[2] + jerk * self.config.sampling_period
+                along_u = np.array([xu[0] + xu[1] * dt + acc * dt**2 / 2, xu[1] + acc * dt, acc])
+            else:
+                along_u = _integrate(xu[None, :], np.array([jerk]), dt)[0]
             # along the axis: hold still, i.e. bring the velocity to zero at the acceleration limit
             pw, vw = w @ x0[:, 0], w @ x0[:, 1]
             dv = -math.copysign(min(abs(vw), amax * dt), vw)
@@ -235,6 +250,18 @@ class Controller:
         self._b.x[:, 2] = dv / dt
         self._c.x = self._b.x.copy() + (self._c.x - self._b.x) * np.array([1.0, 0.0, 0.0])
         return self._command(0.0)
+
+    def _compensate_lag(self, command: Command, v0: np.ndarray, dt: float) -> Command:
+        """The base command that reaches the reference's velocity through the wheels' loop (τ > 0)."""
+        tau = self.config.command.base_velocity_time_constant
+        if tau <= 0.0:
+            return command
+        amax = self.robot.limits.base_acceleration
+        target = command.base_velocity
+        vb = np.array([lag_command(float(v0[i]), float(target[i]), dt, tau, amax) for i in range(2)])
+        return Command(
+            base_velocity=vb, yaw_rate=command.yaw_rate, upper_body_velocity=command.upper_body_velocity
+        )
 
     def _command(self, yaw_rate: float) -> Command:
         vb = self._b.x[:, 1].copy()

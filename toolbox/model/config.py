@@ -356,6 +356,33 @@ class SolverConfig(_Strict):
     )
 
 
+class CommandSection(_Strict):
+    """How the first period of a plan becomes the velocity command (the wheels' velocity loop)."""
+
+    base_velocity_time_constant: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=1.0,
+        allow_inf_nan=False,
+        description="τ of the wheels' velocity loop the base command compensates, s. 0 (default, the "
+        "paper's controller): the command is the planned velocity, so a loop of time constant τ realises "
+        "only 1 − e^(−dt/τ) of each period's planned change (63 % for τ = resolve_period). > 0: the "
+        "command inverts the loop b̄̈ = clip((v_cmd − b̄̇)/τ, ±base_acceleration) over one period "
+        "(toolbox.control.lag), so that the planned velocity is reached at the end of the period. "
+        "The reduced plant's loop has τ 0.02 s, PyBullet's PI wheel loop about 0.019 s.",
+    )
+    tilt_acceleration: Literal["first_jerk", "first_sample"] = Field(
+        default="first_jerk",
+        description="How the tilt plan's first period is applied along the tilt direction. 'first_jerk' "
+        "(default, the paper's): the reference integrates the plan's first jerk over the period, so its "
+        "acceleration only ramps toward the plan's acceleration at the first sample t + T (from 0 to "
+        "the 4 m/s² limit in 0.1 s at T = 0.1 s, re-planned every period: the closed loop reaches the "
+        "limit after ~0.4 s). 'first_sample': the reference takes the plan's acceleration at its first "
+        "sample at once and holds it over the period (the wheels' velocity loop can step the base "
+        "acceleration; the plan's jerk pieces of length T cannot). No-tilt and landing are unchanged.",
+    )
+
+
 class ControllerConfig(_Strict):
     """Horizon, periods, weights, supervisor thresholds and solver of the MPC controller."""
 
@@ -369,6 +396,9 @@ class ControllerConfig(_Strict):
     landing: LandingSection
     supervisor: SupervisorConfig
     solver: SolverConfig = Field(default_factory=SolverConfig)
+    command: CommandSection = Field(
+        default_factory=CommandSection, description="The velocity command of each period."
+    )
 
     @model_validator(mode="after")
     def _periods(self) -> ControllerConfig:
