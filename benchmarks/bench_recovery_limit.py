@@ -36,10 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from toolbox.experiments.runner import run_scenario  # noqa: E402
-from toolbox.experiments.scenario import (
-    mpcs_for,  # noqa: E402
-    parse_scenario,  # noqa: E402
-)
+from toolbox.experiments.scenario import mpcs_for, parse_scenario  # noqa: E402
 
 VIABLE_BEHIND_005 = 2.05
 """rad/s: offline optimal-control limit from the end of the 0.05 s push from behind (module docstring)."""
