@@ -93,6 +93,7 @@ def _print_plan(plan) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from toolbox.experiments.runner import run_scenario, write_results
     from toolbox.experiments.scenario import load_scenario
+    from toolbox.reports.plots import OUTCOME_LABELS, run_outcome
 
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("reports") / scenario.name
@@ -117,7 +118,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         paths["video"] = render_video(result.log, result.summary, Robot(scenario.robot_config), args.video)
     s = result.summary
-    outcome = "recovered" if s["recovered"] else ("FELL" if s["fell"] else "not recovered")
+    outcome = OUTCOME_LABELS[run_outcome(s)]
+    if s.get("supervisor_gave_up"):
+        g = s["supervisor_gave_up"]
+        outcome += f" (supervisor gave up at {g['t']:.2f} s: {g['reason']})"
     states = " -> ".join(f"{x['state']}@{x['t']:.2f}s" for x in s["states"])
     impact = "none" if s["psi_dot_impact"] is None else f"{s['psi_dot_impact']:.3f} rad/s"
     print(f"{scenario.name} [{s['backend']}]: {outcome}; states {states}; tilt axes {s['tilt_axes'] or '-'}")
@@ -132,6 +136,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
     from toolbox.experiments.campaign import run_campaign
+    from toolbox.reports.plots import OUTCOME_LABELS, run_outcome
 
     backend = args.backend or scenario.spec.backend
     summaries = run_campaign(
@@ -148,7 +153,7 @@ def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
     print(f"{scenario.name} [{backend}]: {len(summaries)} runs, {recovered} recovered")
     for s in summaries:
         impact = "-" if s["psi_dot_impact"] is None else f"{s['psi_dot_impact']:.2f}"
-        outcome = "recovered" if s["recovered"] else "FELL" if s["fell"] else "not recovered"
+        outcome = OUTCOME_LABELS[run_outcome(s)] if run_outcome(s) != "gave_up_standing" else "gave up"
         print(
             f"  {s['run']:<24} {outcome:<13} psi_dot_d {s['psi_dot_d']:.2f} psi_max {s['psi_max']:.3f} "
             f"impact {impact} l_r {s['l_r']:.2f}"

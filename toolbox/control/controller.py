@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from toolbox.control.impact import ImpactPrediction, make_impact_estimator
+from toolbox.control.recovery_bound import supervisor_bound
 from toolbox.control.supervisor import FALLEN, LANDING, NO_TILT, TILT, Supervisor
 from toolbox.model.config import AXIS_NAMES, ControllerConfig
 from toolbox.model.robot import Robot
@@ -138,7 +139,9 @@ class Controller:
         self.period = config.resolve_period
         sup = config.supervisor
         self.supervisor = Supervisor(
-            sup, lambda axis: make_impact_estimator(sup.impact_estimator, robot, axis)
+            sup,
+            lambda axis: make_impact_estimator(sup.impact_estimator, robot, axis),
+            bound_factory=lambda axis: supervisor_bound(config, robot, axis),
         )
         self.mpcs = build_mpcs(robot, config, backend) if mpcs is None else mpcs
         for m in self.mpcs.values():

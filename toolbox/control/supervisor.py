@@ -5,7 +5,9 @@ States:
 * ``'no_tilt'``: firmly on three wheels, the MPC of reference [1];
 * ``'tilt'``: tilting about two wheels, the tilt MPC of section IV;
 * ``'landing'``: the lifted wheel is coming back under gravity, the landing MPC of section V-A;
-* ``'fallen'``: ψ beyond ``fallen_angle``; absorbing until :meth:`Supervisor.reset`.
+* ``'fallen'``: the supervisor gives up (rule 1); absorbing until :meth:`Supervisor.reset`. This is the
+  controller's decision, not the plant's truth: the run summary reports it as ``supervisor_gave_up``,
+  apart from ``fell`` (the robot lying, see :mod:`toolbox.experiments.runner`).
 
 Inputs of :meth:`Supervisor.update` at each control step: the time ``t`` (s, non-decreasing), the tilt
 angle ``psi`` (rad, ≥ 0) and rate ``psi_dot`` (rad/s, > 0 tilting further) about the tilt axis
@@ -16,7 +18,12 @@ Rules (thresholds of :class:`~toolbox.model.config.SupervisorConfig`; ψ̇_l = `
 ``psi_dot_impact_limit``; "unsafe" = the impact estimator of the axis predicts no touchdown, or a
 touchdown rate with |ψ̇_td| above the limit):
 
-1. any state → 'fallen' when ψ > ``fallen_angle``; checked first, 'fallen' is absorbing.
+1. any state → 'fallen', checked first, 'fallen' is absorbing. ``fallen_criterion`` 'angle' (the
+   paper's controller): when ψ > ``fallen_angle``. 'region': when the state about the measured (or the
+   episode's) axis lies outside the recoverable region of that axis, ψ̇ > ψ̇_max(ψ) +
+   ``fallen_rate_margin`` (:class:`~toolbox.control.recovery_bound.RecoveryBound`), at every update
+   for at least ``fallen_confirm_time`` s (the timer starts at the first such update and restarts
+   at any update inside, or with the base flat).
 2. ``enabled`` False (the baseline controller of [1]): stay in 'no_tilt' (only rule 1 applies).
 3. 'no_tilt': a tilt is detected when ``axis`` is not None and (ψ > ``tilt_detection_angle`` or
    ψ̇ > ``tilt_detection_rate``). Then ψ̇ > ψ̇_l → 'tilt'; otherwise the estimator decides: unsafe
@@ -49,6 +56,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from toolbox.control.impact import ImpactEstimator, ImpactPrediction
+from toolbox.control.recovery_bound import RecoveryBound
 from toolbox.exceptions import StateError
 from toolbox.model.config import AXIS_NAMES, SupervisorConfig
 
@@ -107,6 +115,9 @@ class Supervisor:
             ``lambda axis: make_impact_estimator(cfg.impact_estimator, robot, axis)``.
         retilt_rate_margin: the hysteresis margin of rule 5 on ψ̇_lim, rad/s (default:
             ``cfg.tilt_detection_rate``).
+        bound_factory: ``axis -> RecoveryBound`` for ``fallen_criterion`` 'region' (called once per
+            axis, all three at construction), e.g. :func:`toolbox.control.recovery_bound.supervisor_bound`
+            with the robot; required with that criterion.
     """
 
     def __init__(
@@ -114,9 +125,17 @@ class Supervisor:
         cfg: SupervisorConfig,
         estimator_factory: Callable[[str], ImpactEstimator],
         retilt_rate_margin: float | None = None,
+        bound_factory: Callable[[str], RecoveryBound] | None = None,
     ):
         self.cfg = cfg
         self.estimator_factory = estimator_factory
+        if cfg.fallen_criterion == "region" and bound_factory is None:
+            raise ValueError("fallen_criterion 'region' needs a bound_factory (axis -> RecoveryBound)")
+        self.bound_factory = bound_factory
+        self._bounds: dict[str, RecoveryBound] = {}
+        if cfg.fallen_criterion == "region":  # at construction: a missing or stale region fails here
+            for a in AXIS_NAMES:
+                self.bound(a)
         margin = cfg.tilt_detection_rate if retilt_rate_margin is None else float(retilt_rate_margin)
         if not (math.isfinite(margin) and margin >= 0.0):
             raise ValueError(
@@ -137,12 +156,47 @@ class Supervisor:
         self._landed_since: float | None = None
         self._last_t: float | None = None
         self._psi = 0.0
+        self._outside_since: float | None = None
 
     def estimator(self, axis: str) -> ImpactEstimator:
         """The (cached) impact estimator of ``axis``."""
         if axis not in self._estimators:
             self._estimators[axis] = self.estimator_factory(axis)
         return self._estimators[axis]
+
+    def bound(self, axis: str) -> RecoveryBound:
+        """The (cached) recoverable region of ``axis`` (``fallen_criterion`` 'region')."""
+        if axis not in self._bounds:
+            if self.bound_factory is None:
+                raise ValueError("this supervisor has no bound_factory")
+            self._bounds[axis] = self.bound_factory(axis)
+        return self._bounds[axis]
+
+    def _gives_up(self, t: float, psi: float, psi_dot: float, axis: str | None) -> str | None:
+        """Rule 1: the reason to go to 'fallen' now, or None."""
+        cfg = self.cfg
+        if cfg.fallen_criterion == "angle":
+            return f"psi {psi:.4f} > fallen_angle {cfg.fallen_angle:.4f}" if psi > cfg.fallen_angle else None
+        if axis is None:
+            self._outside_since = None
+            return None
+        bound = self.bound(axis)
+        margin = cfg.fallen_rate_margin
+        if bound.contains(psi, psi_dot, margin):
+            self._outside_since = None
+            return None
+        if self._outside_since is None:
+            self._outside_since = t
+        held = t - self._outside_since
+        if held < cfg.fallen_confirm_time - _TIME_EPS:
+            return None
+        top = bound.psi_dot_max_at(psi)
+        where = (
+            f"psi {psi:.4f} beyond the region's last angle {bound.psi_last:.4f}"
+            if math.isinf(top)
+            else f"psi_dot {psi_dot:.2f} > psi_dot_max({psi:.4f}) {top:.2f} + margin {margin:.2f}"
+        )
+        return f"{axis}: {where} for {held:.3f} s ({bound.source})"
 
     # ------------------------------------------------------------------------------------------------
 
@@ -165,14 +219,12 @@ class Supervisor:
             raise StateError(f"supervisor time must not decrease: t={t} s after t={self._last_t} s")
         self._last_t = t
         self._psi = psi
-        cfg = self.cfg
 
         if self.state == FALLEN:
             return self._stay(None, "fallen: absorbing until reset()")
-        if psi > cfg.fallen_angle:
-            return self._go(
-                t, FALLEN, axis or self.axis, None, f"psi {psi:.4f} > fallen_angle {cfg.fallen_angle:.4f}"
-            )
+        gave_up = self._gives_up(t, psi, psi_dot, axis or self.axis)
+        if gave_up is not None:
+            return self._go(t, FALLEN, axis or self.axis, None, gave_up)
 
         if self.state == NO_TILT:
             return self._from_no_tilt(t, psi, psi_dot, axis, psi_ddot)

@@ -7,8 +7,21 @@ and more. :func:`write_results` writes ``summary.json``, ``log.npz`` and the plo
 
 Summary fields (SI units):
 
-* ``recovered``: not fallen, and the run ends on three wheels in the supervisor state 'no_tilt';
-* ``fell``: the plant fell or the supervisor reached 'fallen';
+* ``fell``: the plant's truth, never the controller's opinion: the robot is lying (the plant's own
+  criterion, latched: the reduced plant at ψ ≥ ``ReducedPlantConfig.fallen_angle``, π/2 − 0.05 rad by
+  default; PyBullet: a body other than the wheels on the ground or the base tilted beyond
+  ``PybulletPlantConfig.fallen_angle``, 1 rad by default), or the run ends tilted in a state from
+  which no recovery is left: outside the passive region
+  (:func:`~toolbox.control.recovery_bound.passive_bound`) once the supervisor has given up (the base
+  is stopped), else outside the actuated outer bound
+  (:func:`~toolbox.control.recovery_bound.actuated_outer_bound`); ``fell_reason`` ('lying',
+  'unrecoverable_at_end' or null) and ``fell_t`` (s, the plant's fall event or the run's end);
+* ``supervisor_gave_up``: null, or ``{"t", "reason"}`` of the supervisor's transition to 'fallen' (its
+  decision, reported apart from ``fell``);
+* ``recovered``: not ``fell``, and the run ends on three wheels in the supervisor state 'no_tilt' (so a
+  run whose supervisor gave up is never recovered, even if the robot stands);
+* ``outcome``: one word for the above: 'recovered', 'fell', 'gave_up_standing' (the supervisor gave up,
+  the robot did not fall) or 'not_recovered' (the run ends tilting or landing);
 * ``states``: supervisor states visited, in order, with entry times;
 * ``tilt_axis``: the edge the robot tilted most about (at ``psi_max``; null if it never tilted beyond
   the supervisor's detection angle); ``tilt_axes``: the edges of the tilt episodes beyond that angle,
@@ -39,6 +52,7 @@ import numpy as np
 
 from toolbox import atomic
 from toolbox.control.controller import Controller, MpcSet
+from toolbox.control.recovery_bound import actuated_outer_bound, passive_bound
 from toolbox.control.supervisor import STATES
 from toolbox.exceptions import ToolboxError
 from toolbox.experiments.scenario import Scenario
@@ -300,6 +314,23 @@ def _touchdowns_from_log(a: dict[str, np.ndarray]) -> list[tuple[float, float]]:
     return [(float(a["t"][i + 1]), float(min(a["psi_dot"][i], 0.0))) for i in idx if not a["fallen"][i + 1]]
 
 
+def _plant_fell(
+    a: dict[str, np.ndarray], robot: Robot, gave_up: bool
+) -> tuple[bool, str | None, float | None]:
+    """(fell, reason, t) of the ``fell`` summary field (module docstring) from the true log."""
+    lying = np.nonzero(a["fallen"])[0]
+    if lying.size:
+        return True, "lying", float(a["t"][lying[0]])
+    code = int(a["tilt_axis"][-1])
+    if code < 0:
+        return False, None, None
+    axis = AXIS_NAMES[code]
+    bound = passive_bound(robot, axis) if gave_up else actuated_outer_bound(robot, axis)
+    if bound.contains(float(a["psi"][-1]), float(a["psi_dot"][-1])):
+        return False, None, None
+    return True, "unrecoverable_at_end", float(a["t"][-1])
+
+
 def summarize(
     scenario: Scenario,
     backend: str,
@@ -317,10 +348,22 @@ def summarize(
     else:
         push_start = push_end = 0.0
     after = t >= push_start
-    fell = bool(a["fallen"].any()) or controller.supervisor.state == "fallen"
     final_state = controller.supervisor.state
-    recovered = (not fell) and final_state == "no_tilt" and a["tilt_axis"][-1] < 0
     transitions = controller.supervisor.transitions
+    gave_up = next(
+        ({"t": round(float(tr.t), 6), "reason": tr.reason} for tr in transitions if tr.to_state == "fallen"),
+        None,
+    )
+    fell, fell_reason, fell_t = _plant_fell(a, controller.robot, gave_up is not None)
+    recovered = (not fell) and final_state == "no_tilt" and a["tilt_axis"][-1] < 0
+    if recovered:
+        outcome = "recovered"
+    elif fell:
+        outcome = "fell"
+    elif gave_up is not None:
+        outcome = "gave_up_standing"
+    else:
+        outcome = "not_recovered"
     states = [{"state": "no_tilt", "t": 0.0}] + [
         {"state": tr.to_state, "t": round(float(tr.t), 6), "reason": tr.reason} for tr in transitions
     ]
@@ -362,6 +405,10 @@ def summarize(
         "backend": backend,
         "recovered": bool(recovered),
         "fell": fell,
+        "fell_reason": fell_reason,
+        "fell_t": fell_t,
+        "supervisor_gave_up": gave_up,
+        "outcome": outcome,
         "final_state": final_state,
         "states": states,
         "tilt_axis": main_axis,

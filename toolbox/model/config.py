@@ -274,7 +274,31 @@ class SupervisorConfig(_Strict):
     settle_time: NonNegativeFloat = Field(
         description="Time on three wheels before landing returns to no tilt, s."
     )
-    fallen_angle: PositiveFloat = Field(description="ψ beyond which the robot is declared fallen, rad.")
+    fallen_angle: PositiveFloat = Field(
+        description="ψ beyond which the robot is declared fallen, rad (``fallen_criterion: angle``)."
+    )
+    fallen_criterion: Literal["angle", "region"] = Field(
+        default="angle",
+        description="'angle' (default, the paper's controller): fallen when ψ > fallen_angle. 'region': "
+        "fallen when the tilt state (ψ, ψ̇) stays outside the recoverable region of its axis "
+        "(ψ̇ > ψ̇_max(ψ) + fallen_rate_margin) for fallen_confirm_time; the region is the file of "
+        "fallen_region for that axis, else the closed-form outer bound of "
+        "toolbox.control.recovery_bound (fallen_angle is then not used).",
+    )
+    fallen_region: dict[Literal["front", "left", "right"], str] | None = Field(
+        default=None,
+        description="fallen_criterion 'region': precomputed viability region files (JSON of toolbox "
+        "viability) by axis; a relative path is taken from the current directory, else from the "
+        "project root. Axes not listed use the closed-form outer bound.",
+    )
+    fallen_rate_margin: NonNegativeFloat = Field(
+        default=0.2, description="rad/s added to the region's ψ̇_max before declaring fallen."
+    )
+    fallen_confirm_time: NonNegativeFloat = Field(
+        default=0.1,
+        description="s the state must stay outside the region before fallen is declared (impacts and "
+        "flight phases of a rigid body give rate peaks of a few control periods).",
+    )
     external_force_margin: float | None = Field(
         default=2.0,
         ge=0.0,
@@ -285,6 +309,12 @@ class SupervisorConfig(_Strict):
     impact_estimator: Literal["paper", "exact_rotation"] = Field(
         default="paper", description="'paper': (28)–(31); 'exact_rotation': from the exact model (3)."
     )
+
+    @model_validator(mode="after")
+    def _region_only(self) -> SupervisorConfig:
+        if self.fallen_region is not None and self.fallen_criterion != "region":
+            raise ValueError("fallen_region is only used with fallen_criterion 'region'")
+        return self
 
 
 class SolverConfig(_Strict):

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from toolbox.reports.plots import figure_png  # noqa: E402
+from toolbox.reports.plots import figure_png, run_outcome  # noqa: E402
 
 METRICS = (
     ("l_r", "l_r [m]"),
@@ -187,13 +187,13 @@ def comparison_report(summaries: list[dict[str, Any]], scenario: dict[str, Any])
         "",
         "## Per run",
         "",
-        "| run | controller | force [N] | t_d [s] | ψ̇_d | recovered | ψ_m | ψ̇_i | l_r |",
+        "| run | controller | force [N] | t_d [s] | ψ̇_d | outcome | ψ_m | ψ̇_i | l_r |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for s in summaries:
         lines.append(
             f"| {s['run'].rsplit('__', 1)[0]} | {_variant(s)} | {_fmt(_force(s), 1)} | {_fmt(s['t_d'])} | "
-            f"{_fmt(s['psi_dot_d'])} | {_fmt(s['recovered'])} | {_fmt(s['psi_max'], 3)} | "
+            f"{_fmt(s['psi_dot_d'])} | {run_outcome(s)} | {_fmt(s['psi_max'], 3)} | "
             f"{_fmt(_impact(s))} | {_fmt(s['l_r'])} |"
         )
     fig, axes = plt.subplots(
@@ -201,11 +201,11 @@ def comparison_report(summaries: list[dict[str, Any]], scenario: dict[str, Any])
     )
     for ax, (name, runs) in zip(axes[0], variants.items(), strict=True):
         for s in runs:
-            colour = "C2" if s["recovered"] else ("C3" if s["fell"] else "C1")
+            colour = {"recovered": "C2", "fell": "C3", "gave_up_standing": "C0"}.get(run_outcome(s), "C1")
             ax.scatter(_force(s), s["t_d"], c=colour, s=60, edgecolors="k")
         ax.set_title(name)
         ax.set_xlabel("push force [N]")
         ax.set_ylabel("push duration [s]")
         ax.grid(alpha=0.3)
-    fig.suptitle("recovery map: green recovered, red fell, orange neither")
+    fig.suptitle("recovery map: green recovered, red fell, blue gave up (standing), orange neither")
     return "\n".join(lines) + "\n", _png(fig)

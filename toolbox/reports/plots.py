@@ -41,6 +41,23 @@ def figure_png(fig, dpi: int = 110) -> bytes:
     return buf.getvalue()
 
 
+OUTCOME_LABELS = {
+    "recovered": "recovered",
+    "fell": "FELL",
+    "gave_up_standing": "supervisor gave up, robot standing",
+    "not_recovered": "not recovered",
+}
+"""Human-readable outcome of a run (the summary's ``outcome``)."""
+
+
+def run_outcome(summary: dict) -> str:
+    """A run summary's ``outcome`` ('recovered', 'fell', 'gave_up_standing', 'not_recovered'; see
+    :mod:`toolbox.experiments.runner`), derived from ``recovered``/``fell`` for summaries without it."""
+    if "outcome" in summary:
+        return str(summary["outcome"])
+    return "recovered" if summary["recovered"] else "fell" if summary["fell"] else "not_recovered"
+
+
 def plot_run(log: dict[str, np.ndarray], summary: dict[str, Any], scenario) -> bytes:
     """The figure of one run as PNG bytes."""
     t = log["t"]
@@ -82,7 +99,7 @@ def plot_run(log: dict[str, np.ndarray], summary: dict[str, Any], scenario) -> b
             loc="upper right",
             fontsize=7,
         )
-    outcome = "recovered" if summary["recovered"] else ("fell" if summary["fell"] else "not recovered")
+    outcome = OUTCOME_LABELS[run_outcome(summary)]
     fig.suptitle(
         f"{spec.name} ({summary['backend']}): {outcome}, " + rf"$\psi_{{max}}$ = {summary['psi_max']:.3f} rad"
     )
