@@ -144,9 +144,7 @@ def actuated_outer_bound(robot: Robot, axis: str, n: int = 158) -> RecoveryBound
     values = np.asarray(acc_f.map(pp.size)(pp, aa, oo)).reshape(n, len(cases))
     acc = values.min(axis=1)
     table = _energy_table(grid, acc)
-    inertia = min(
-        P.m_b * (P.l**2 + geom.d**2) + P.m_c * (P.h**2 + (geom.d - o) ** 2) for o in offsets
-    )
+    inertia = min(P.m_b * (P.l**2 + geom.d**2) + P.m_c * (P.h**2 + (geom.d - o) ** 2) for o in offsets)
     delta = P.m_c * P.h * 2.0 * k / inertia
     shifted = np.interp(grid - delta, grid, table, left=float(table[0]))
     # the first δ of the grid: states that an offset motion brings down to ψ = 0 (at most ψ̇_max(0))

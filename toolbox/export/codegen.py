@@ -54,6 +54,7 @@ from toolbox.control.impact import (
     PaperImpactEstimator,
     make_impact_estimator,
 )
+from toolbox.control.recovery_bound import supervisor_bound
 from toolbox.control.supervisor import _TIME_EPS, STATES, Supervisor
 from toolbox.exceptions import ToolboxError
 from toolbox.export import cabi
@@ -108,6 +109,17 @@ def qp_functions(mpc: Mpc) -> tuple[ca.Function, ca.Function]:
                 f"{getattr(mpc, 'mode', '?')} has backend {getattr(b, 'name', b)!r}"
             )
     return backends[0].function, backends[1].function
+
+
+def _fallen_tables(supervisor: Supervisor) -> tuple[list[list[float]], list[list[float]], list[int]]:
+    """The supervisor's region tables by axis (``fallen_criterion`` 'region'), padded to one length
+    with their last point: (psi rows, psi_dot_max rows, true lengths); one zero point each otherwise."""
+    if supervisor.cfg.fallen_criterion != "region":
+        return [[0.0]] * 3, [[0.0]] * 3, [1] * 3
+    bounds = [supervisor.bound(a) for a in AXIS_NAMES]
+    n = max(b.psi.size for b in bounds)
+    pad = lambda v: [float(x) for x in v] + [float(v[-1])] * (n - v.size)  # noqa: E731
+    return [pad(b.psi) for b in bounds], [pad(b.psi_dot_max) for b in bounds], [b.psi.size for b in bounds]
 
 
 def c_double(x: float) -> str:
@@ -310,7 +322,11 @@ def prepare_export(
         for kind in IMPACT_ESTIMATOR_KINDS
     }
     sup = ctrl_cfg.supervisor
-    supervisor = Supervisor(sup, lambda axis: make_impact_estimator(sup.impact_estimator, model, axis))
+    supervisor = Supervisor(
+        sup,
+        lambda axis: make_impact_estimator(sup.impact_estimator, model, axis),
+        bound_factory=lambda axis: supervisor_bound(ctrl_cfg, model, axis),
+    )
     return PreparedExport(
         robot_path,
         controller_path,
@@ -791,6 +807,7 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
         offsets.append(f"#define {PU}_PAR_{name.upper()} {k}")
         k += n
     margin = sup.external_force_margin
+    fallen_tables = _fallen_tables(prep.supervisor)
     internal = render(
         "internal.h.in",
         **common,
@@ -801,6 +818,10 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
         landed_angle=c_double(sup.landed_angle),
         settle_time=c_double(sup.settle_time),
         fallen_angle=c_double(sup.fallen_angle),
+        fallen_region=int(sup.fallen_criterion == "region"),
+        fallen_rate_margin=c_double(sup.fallen_rate_margin),
+        fallen_confirm_time=c_double(sup.fallen_confirm_time),
+        fallen_n=len(fallen_tables[0][0]),
         has_margin=int(margin is not None),
         external_force_margin=c_double(0.0 if margin is None else margin),
         retilt_rate_margin=c_double(prep.supervisor.retilt_rate_margin),
@@ -820,7 +841,13 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
     exact = prep.estimators["exact_rotation"]
     paper = prep.estimators["paper"]
     sources = {
-        "supervisor": render("supervisor.c.in", **common),
+        "supervisor": render(
+            "supervisor.c.in",
+            **common,
+            fallen_len=", ".join(str(n) for n in fallen_tables[2]),
+            fallen_psi=", ".join("{" + ", ".join(map(c_double, x)) + "}" for x in fallen_tables[0]),
+            fallen_psi_dot_max=", ".join("{" + ", ".join(map(c_double, y)) + "}" for y in fallen_tables[1]),
+        ),
         "impact": render(
             "impact.c.in",
             **common,
