@@ -48,6 +48,12 @@ from toolbox.model.robot import Robot
 
 _PSI_LAST = math.pi / 2  # rad: the grid ends here (lying)
 _PROJECT_ROOT = Path(__file__).resolve().parents[2]
+REGENERATE = (
+    "regenerate: toolbox viability --robot configs/robots/pepper.yaml --controller "
+    "configs/controllers/paper.yaml --axis <axis> --psi-grid 0:0.8:17 --out <dir>, then copy "
+    "<dir>/viability.json to configs/viability/pepper_<axis>.json"
+)
+"""The command that writes the shipped region files ``configs/viability/pepper_<axis>.json``."""
 
 
 @dataclass(frozen=True)
@@ -180,7 +186,17 @@ def region_bound(path: str | Path, robot: Robot, config: ControllerConfig, axis:
             f"supervisor.fallen_region.{axis}: reading {path} needs the toolbox.viability package ({exc})"
         ) from None
     limits = ViabilityLimits.from_configs(robot, config, axis)
-    region = ViabilityRegion.from_json(p, robot=robot, limits=limits)
+    try:
+        region = ViabilityRegion.from_json(p, robot=robot, limits=limits)
+    except ConfigError as exc:  # stale: name the command that regenerates it
+        raise ConfigError(f"supervisor.fallen_region.{axis}: {exc} ({REGENERATE})") from None
+    if region.axis != axis:
+        raise ConfigError(f"supervisor.fallen_region.{axis}: {path} is the region of axis {region.axis!r}")
+    if region.failed:
+        raise ConfigError(
+            f"supervisor.fallen_region.{axis}: {path} has failed grid points at psi {region.failed} rad: "
+            f"recompute it ({REGENERATE})"
+        )
     psi = np.asarray(region.psi, float)
     top = np.asarray(region.psi_dot_max, float)
     if psi[0] > 0.0:  # the region's first angle holds down to ψ = 0 (ψ̇_max decreases with ψ)
