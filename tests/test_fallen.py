@@ -236,3 +236,19 @@ def test_fell_at_the_end_of_a_run_from_an_unrecoverable_state(robot):
     log["tilt_axis"][-1] = -1
     assert _plant_fell(log, robot, gave_up=True) == (False, None, None)
     assert not math.isnan(actuated_outer_bound(robot, "front").psi_dot_max_at(0.0))
+
+
+@pytest.mark.slow
+def test_pybullet_low_push_the_supervisor_gives_up_but_the_robot_stands(paper_mpcs):
+    """Issue 11's case: 250 N half-sine for 0.15 s at 0.4 m throws the PyBullet base to ψ ≈ 0.5 rad; the
+    paper's supervisor gives up at fallen_angle 0.45 rad, the robot comes back down by itself."""
+    pytest.importorskip("pybullet")
+    sc = load_scenario(SCENARIOS / "medium_push.yaml")
+    push = {"force": (250.0, 0.0, 0.0), "height": 0.4, "start": 0.2, "duration": 0.15, "profile": "half_sine"}
+    spec = sc.spec.model_copy(update={"name": "low_push", "pushes": [type(sc.spec.pushes[0])(**push)]})
+    r = run_scenario(Scenario(spec, sc.path, sc.robot_config, sc.controller_config), mpcs=paper_mpcs)
+    s, a = r.summary, r.log
+    assert a["psi"].max() > 0.45  # beyond the paper's fallen_angle
+    assert not a["fallen"].any() and a["tilt_axis"][-1] < 0 and a["wheels_in_contact"][-1] == 3
+    assert s["supervisor_gave_up"] is not None and "fallen_angle" in s["supervisor_gave_up"]["reason"]
+    assert not s["fell"] and s["outcome"] == "gave_up_standing" and not s["recovered"]
