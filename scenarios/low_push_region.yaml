@@ -1,0 +1,12 @@
+# low_push with the supervisor's region criterion: fallen only when (psi, psi_dot) stays outside the
+# recoverable region (here the closed-form actuated outer bound of toolbox.control.recovery_bound).
+name: low_push_region
+description: low_push, supervisor fallen_criterion region
+robot: ../configs/robots/pepper.yaml
+controller: ../configs/controllers/paper.yaml
+controller_overrides:
+  supervisor: {fallen_criterion: region}
+backend: pybullet
+duration: 3.0
+pushes:
+  - {force: [250.0, 0.0, 0.0], height: 0.4, start: 0.2, duration: 0.15, profile: half_sine}
