@@ -15,7 +15,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from toolbox.control.impact import ExactRotationImpactEstimator, make_impact_estimator
-from toolbox.control.recovery_bound import RecoveryBound, actuated_outer_bound, passive_bound
+from toolbox.control.recovery_bound import (
+    RecoveryBound,
+    actuated_outer_bound,
+    passive_bound,
+    supervisor_bound,
+)
 from toolbox.control.supervisor import FALLEN, TILT, Supervisor
 from toolbox.exceptions import ConfigError
 from toolbox.experiments.runner import _plant_fell, run_scenario
@@ -252,3 +257,35 @@ def test_pybullet_low_push_the_supervisor_gives_up_but_the_robot_stands(paper_mp
     assert not a["fallen"].any() and a["tilt_axis"][-1] < 0 and a["wheels_in_contact"][-1] == 3
     assert s["supervisor_gave_up"] is not None and "fallen_angle" in s["supervisor_gave_up"]["reason"]
     assert not s["fell"] and s["outcome"] == "gave_up_standing" and not s["recovered"]
+
+
+# ---- the shipped viability region file ----------------------------------------------------------
+
+REGION_FRONT = "configs/viability/pepper_front.json"
+
+
+def test_shipped_front_region_loads_and_lies_inside_the_outer_bound(robot):
+    ctrl = _with_supervisor(fallen_criterion="region", fallen_region={"front": REGION_FRONT})
+    region = supervisor_bound(ctrl, robot, "front")
+    outer = actuated_outer_bound(robot, "front")
+    assert region.source == REGION_FRONT and region.psi[-1] >= 0.6
+    # the optimal-control limit is recoverable, so within the outer bound (to its 0.02 rad/s resolution)
+    assert all(
+        outer.psi_dot_max_at(p) >= v - 0.02 for p, v in zip(region.psi, region.psi_dot_max, strict=True)
+    )
+    # and the passive region is inside it
+    passive = passive_bound(robot, "front")
+    assert all(
+        v >= passive.psi_dot_max_at(p) - 0.02 for p, v in zip(region.psi, region.psi_dot_max, strict=True)
+    )
+
+
+def test_a_stale_region_file_names_the_regenerate_command(robot):
+    ctrl = _with_supervisor(
+        fallen_criterion="region", fallen_region={"front": REGION_FRONT}, psi_dot_impact_limit=0.7
+    )
+    with pytest.raises(ConfigError, match="recompute the region.*regenerate: toolbox viability"):
+        supervisor_bound(ctrl, robot, "front")
+    ctrl = _with_supervisor(fallen_criterion="region", fallen_region={"left": REGION_FRONT})
+    with pytest.raises(ConfigError):
+        supervisor_bound(ctrl, robot, "left")
