@@ -232,10 +232,11 @@ def calibrate_force(data: dict[str, Any], path: Path, cal: CalibrateSpec, backen
     short = min(float(data["duration"]), end + 0.06)
 
     def measure(force: float) -> float:
-        """ψ̇_d with this force; a robot that falls before the push ends counts as too strong (+inf)."""
+        """ψ̇_d with this force; a robot that falls, or whose supervisor gives up, before the push ends
+        counts as too strong (+inf)."""
         sc = parse_scenario(_with_force(data, cal.push, force, short), path)
         s = run_scenario(sc, backend=backend, mpcs=mpcs_for(sc)).summary
-        return math.inf if s["fell"] else float(s["psi_dot_d"])
+        return math.inf if s["fell"] or s.get("supervisor_gave_up") else float(s["psi_dot_d"])
 
     lo, hi = cal.force_min, cal.force_max
     v_lo, v_hi = measure(lo), measure(hi)
