@@ -1,11 +1,14 @@
 # low_push with the supervisor's region criterion: fallen only when (psi, psi_dot) stays outside the
-# recoverable region (here the closed-form actuated outer bound of toolbox.control.recovery_bound).
+# recoverable region: the front axis's toolbox viability region (configs/viability/pepper_front.json), the
+# closed-form actuated outer bound of toolbox.control.recovery_bound about the other axes.
 name: low_push_region
 description: low_push, supervisor fallen_criterion region
 robot: ../configs/robots/pepper.yaml
 controller: ../configs/controllers/paper.yaml
 controller_overrides:
-  supervisor: {fallen_criterion: region}
+  supervisor:
+    fallen_criterion: region
+    fallen_region: {front: configs/viability/pepper_front.json}
 backend: pybullet
 duration: 3.0
 pushes:
