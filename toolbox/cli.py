@@ -145,6 +145,7 @@ def _print_plan(plan) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from toolbox.experiments.runner import run_scenario, write_results
     from toolbox.experiments.scenario import load_scenario
+    from toolbox.reports.plots import OUTCOME_LABELS, run_outcome
 
     _check_positive_int(args.workers, "--workers", 256)
     scenario = load_scenario(args.scenario)
@@ -173,7 +174,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         paths["video"] = render_video(result.log, result.summary, Robot(scenario.robot_config), args.video)
     s = result.summary
-    outcome = "recovered" if s["recovered"] else ("FELL" if s["fell"] else "not recovered")
+    outcome = OUTCOME_LABELS[run_outcome(s)]
+    if s.get("supervisor_gave_up"):
+        g = s["supervisor_gave_up"]
+        outcome += f" (supervisor gave up at {g['t']:.2f} s: {g['reason']})"
     if s.get("invalid"):
         outcome += f" (invalid run: {s['invalid']})"
     states = " -> ".join(f"{x['state']}@{x['t']:.2f}s" for x in s["states"])
@@ -190,6 +194,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
     from toolbox.experiments.campaign import run_campaign
+    from toolbox.reports.plots import OUTCOME_LABELS, run_outcome
 
     backend = args.backend or scenario.spec.backend
     summaries = run_campaign(
@@ -206,7 +211,7 @@ def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
     print(f"{scenario.name} [{backend}]: {len(summaries)} runs, {recovered} recovered")
     for s in summaries:
         impact = "-" if s["psi_dot_impact"] is None else f"{s['psi_dot_impact']:.2f}"
-        outcome = "recovered" if s["recovered"] else "FELL" if s["fell"] else "not recovered"
+        outcome = OUTCOME_LABELS[run_outcome(s)] if run_outcome(s) != "gave_up_standing" else "gave up"
         if s.get("invalid"):
             outcome += " (invalid)"
         name = s["run"] + (" (reused)" if s.get("reused") else "")

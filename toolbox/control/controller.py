@@ -38,6 +38,7 @@ import numpy as np
 
 from toolbox.control.impact import ImpactPrediction, make_impact_estimator
 from toolbox.control.lag import lag_command
+from toolbox.control.recovery_bound import supervisor_bound
 from toolbox.control.supervisor import FALLEN, LANDING, NO_TILT, TILT, Supervisor
 from toolbox.control.types import Command, PlantState
 from toolbox.model.config import AXIS_NAMES, ControllerConfig
@@ -146,7 +147,9 @@ class Controller:
         self.period = config.resolve_period
         sup = config.supervisor
         self.supervisor = Supervisor(
-            sup, lambda axis: make_impact_estimator(sup.impact_estimator, robot, axis)
+            sup,
+            lambda axis: make_impact_estimator(sup.impact_estimator, robot, axis),
+            bound_factory=lambda axis: supervisor_bound(config, robot, axis),
         )
         self.mpcs = build_mpcs(robot, config, backend) if mpcs is None else mpcs
         for m in self.mpcs.values():

@@ -20,6 +20,7 @@ from toolbox.control.impact import (
     IMPACT_ESTIMATOR_KINDS,
     make_impact_estimator,
 )
+from toolbox.control.recovery_bound import supervisor_bound
 from toolbox.control.supervisor import Supervisor
 from toolbox.exceptions import ToolboxError
 from toolbox.model.config import AXIS_NAMES, ControllerConfig, RobotConfig, load_controller, load_robot
@@ -238,7 +239,11 @@ def prepare_export(
         for kind in IMPACT_ESTIMATOR_KINDS
     }
     sup = ctrl_cfg.supervisor
-    supervisor = Supervisor(sup, lambda axis: make_impact_estimator(sup.impact_estimator, model, axis))
+    supervisor = Supervisor(
+        sup,
+        lambda axis: make_impact_estimator(sup.impact_estimator, model, axis),
+        bound_factory=lambda axis: supervisor_bound(ctrl_cfg, model, axis),
+    )
     return PreparedExport(
         robot_path,
         controller_path,
