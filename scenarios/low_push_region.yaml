@@ -1,6 +1,6 @@
 # low_push with the supervisor's region criterion: fallen only when (psi, psi_dot) stays outside the
-# recoverable region: the front axis's toolbox viability region (configs/viability/pepper_front.json), the
-# closed-form actuated outer bound of toolbox.control.recovery_bound about the other axes.
+# recoverable region: the shipped toolbox viability regions (configs/viability/pepper_<axis>.json), the
+# closed-form actuated outer bound of toolbox.control.recovery_bound about an axis without one.
 name: low_push_region
 description: low_push, supervisor fallen_criterion region
 robot: ../configs/robots/pepper.yaml
@@ -8,7 +8,9 @@ controller: ../configs/controllers/paper.yaml
 controller_overrides:
   supervisor:
     fallen_criterion: region
-    fallen_region: {front: configs/viability/pepper_front.json}
+    fallen_region:
+      front: configs/viability/pepper_front.json
+      left: configs/viability/pepper_left.json
 backend: pybullet
 duration: 3.0
 pushes:

@@ -29,7 +29,7 @@ from toolbox.model.config import load_controller, load_robot, parse_controller
 from toolbox.model.equations import tilt_dynamics_along_direction
 from toolbox.model.robot import Robot
 
-from .conftest import CONTROLLER_YAML, ROBOT_YAML, SCENARIOS
+from .conftest import CONTROLLER_YAML, ROBOT_YAML, ROOT, SCENARIOS
 
 
 def _with_supervisor(**changes):
@@ -262,13 +262,16 @@ def test_pybullet_low_push_the_supervisor_gives_up_but_the_robot_stands(paper_mp
 # ---- the shipped viability region file ----------------------------------------------------------
 
 REGION_FRONT = "configs/viability/pepper_front.json"
+SHIPPED_REGIONS = sorted(p.stem.split("_")[1] for p in (ROOT / "configs" / "viability").glob("pepper_*.json"))
 
 
-def test_shipped_front_region_loads_and_lies_inside_the_outer_bound(robot):
-    ctrl = _with_supervisor(fallen_criterion="region", fallen_region={"front": REGION_FRONT})
-    region = supervisor_bound(ctrl, robot, "front")
-    outer = actuated_outer_bound(robot, "front")
-    assert region.source == REGION_FRONT and region.psi[-1] >= 0.6
+@pytest.mark.parametrize("axis", SHIPPED_REGIONS)
+def test_shipped_regions_load_and_lie_inside_the_outer_bound(robot, axis):
+    path = f"configs/viability/pepper_{axis}.json"
+    ctrl = _with_supervisor(fallen_criterion="region", fallen_region={axis: path})
+    region = supervisor_bound(ctrl, robot, axis)
+    outer = actuated_outer_bound(robot, axis)
+    assert region.source == path and region.psi[-1] >= 0.6
     # the optimal-control limit is recoverable, so within the outer bound (to its 0.02 rad/s resolution)
     assert all(
         outer.psi_dot_max_at(p) >= v - 0.02 for p, v in zip(region.psi, region.psi_dot_max, strict=True)
