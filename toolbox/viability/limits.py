@@ -19,6 +19,10 @@ from toolbox.model.config import AXIS_NAMES, ControllerConfig, RobotConfig
 from toolbox.model.equations import TwoMassParameters, tilt_rotation
 from toolbox.model.robot import Robot
 
+DEFAULT_UPPER_BODY_JERK = 50.0
+"""m/s³: bound on the upper-body offset's jerk used by :meth:`ViabilityLimits.from_configs` (the robot
+config has none; the value of the independent reference computation)."""
+
 
 def _finite(name: str, value: float, *, lo: float | None = None) -> float:
     v = float(value)
@@ -39,9 +43,9 @@ class ViabilityLimits:
         reach: ``(min, max)`` of the upper-body bar offset ``c̄ − b̄`` along the tilt direction, m
             (``min ≤ 0 ≤ max``).
         psi_dot_impact_limit: touchdown bound ``ψ̇(T) ≥ −psi_dot_impact_limit``, rad/s.
-
-    The upper body's offset has no velocity, acceleration or jerk bound (the robot config has none):
-    its motion is limited by the reach box only.
+        upper_body_jerk: bound on |k⃛| of the offset ``k = c̄ − b̄``, m/s³; ``None`` for no bound.
+            Unbounded, the upper body may move as fast as the discretisation lets it: the limit then
+            depends on the number of intervals N and the optimum may fail certification.
     """
 
     base_velocity: float
@@ -49,6 +53,7 @@ class ViabilityLimits:
     base_jerk: float | None
     reach: tuple[float, float]
     psi_dot_impact_limit: float
+    upper_body_jerk: float | None = None
 
     def __post_init__(self) -> None:
         _finite("base_velocity", self.base_velocity, lo=0.0)
@@ -56,6 +61,8 @@ class ViabilityLimits:
         if self.base_jerk is not None:
             _finite("base_jerk", self.base_jerk, lo=0.0)
         _finite("psi_dot_impact_limit", self.psi_dot_impact_limit, lo=0.0)
+        if self.upper_body_jerk is not None:
+            _finite("upper_body_jerk", self.upper_body_jerk, lo=0.0)
         if len(self.reach) != 2:
             raise ConfigError(f"ViabilityLimits.reach must be (min, max), got {self.reach!r}")
         lo, hi = (_finite("reach", r) for r in self.reach)
@@ -65,7 +72,12 @@ class ViabilityLimits:
 
     @classmethod
     def from_configs(
-        cls, robot: RobotConfig | Robot, controller: ControllerConfig, axis: str = "front"
+        cls,
+        robot: RobotConfig | Robot,
+        controller: ControllerConfig,
+        axis: str = "front",
+        *,
+        upper_body_jerk: float | None = DEFAULT_UPPER_BODY_JERK,
     ) -> ViabilityLimits:
         """The physical limits of ``robot`` about ``axis``, and the controller's touchdown bound.
 
@@ -74,7 +86,10 @@ class ViabilityLimits:
         of ``axis``, symmetric (:meth:`~toolbox.model.robot.Robot.reach_along`). The controller's
         ``tilt.upper_body_reach_toward_tilt`` is deliberately *not* used: it restricts what the tilt
         MPC may plan, not what the robot can do, and the viability limit is the yardstick controllers
-        are measured against. Touchdown: ``supervisor.psi_dot_impact_limit``.
+        are measured against. Touchdown: ``supervisor.psi_dot_impact_limit``. Upper-body jerk: the robot
+        config has no upper-body rate limit; ``upper_body_jerk`` (m/s³, default
+        :data:`DEFAULT_UPPER_BODY_JERK`) bounds it, because without a bound the problem is ill-posed
+        (the optimum swings the upper body within one interval and fails certification).
         """
         rob = robot if isinstance(robot, Robot) else Robot(robot)
         geom = _axis(rob, axis)
@@ -86,6 +101,7 @@ class ViabilityLimits:
             base_jerk=lim.base_jerk,
             reach=(-k, k),
             psi_dot_impact_limit=controller.supervisor.psi_dot_impact_limit,
+            upper_body_jerk=upper_body_jerk,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -98,7 +114,7 @@ class ViabilityLimits:
     def from_dict(cls, data: dict[str, Any]) -> ViabilityLimits:
         """Inverse of :meth:`to_dict`; :class:`ConfigError` on missing or unknown keys."""
         keys = {"base_velocity", "base_acceleration", "base_jerk", "reach", "psi_dot_impact_limit"}
-        if not isinstance(data, dict) or set(data) != keys:
+        if not isinstance(data, dict) or not keys <= set(data) <= keys | {"upper_body_jerk"}:
             got = sorted(data) if isinstance(data, dict) else type(data).__name__
             raise ConfigError(f"limits must have exactly the keys {sorted(keys)}, got {got}")
         return cls(
@@ -107,6 +123,7 @@ class ViabilityLimits:
             base_jerk=data["base_jerk"],
             reach=tuple(data["reach"]),
             psi_dot_impact_limit=data["psi_dot_impact_limit"],
+            upper_body_jerk=data.get("upper_body_jerk"),
         )
 
 
@@ -197,8 +214,8 @@ def passive_limit(robot: Robot, axis: str, psi: float, *, psi_dot_impact_limit: 
         raise ConfigError(f"psi must be in [0, pi/2) rad, got {psi!r}")
     pend = rigid_pendulum(robot, axis)
     V = pend.potential(psi)
-    gap = 2.0 * (pend.potential_top - V) / pend.inertia
-    top = math.copysign(math.sqrt(abs(gap)), gap)
+    gap = math.sqrt(max(2.0 * (pend.potential_top - V) / pend.inertia, 0.0))
+    top = gap if psi < pend.top_angle else -gap
     if psi_dot_impact_limit is None:
         return top
     lim = float(psi_dot_impact_limit)
@@ -206,7 +223,5 @@ def passive_limit(robot: Robot, axis: str, psi: float, *, psi_dot_impact_limit: 
         raise ConfigError(f"psi_dot_impact_limit must be a finite number >= 0, got {psi_dot_impact_limit!r}")
     soft2 = lim**2 - 2.0 * (V - pend.potential_0) / pend.inertia
     if soft2 < 0.0 or (top < 0.0 and -math.sqrt(soft2) >= top):
-        raise ConfigError(
-            f"psi = {psi} rad: the passive robot cannot touch down at |psi_dot| <= {lim} rad/s"
-        )
+        raise ConfigError(f"psi = {psi} rad: the passive robot cannot touch down at |psi_dot| <= {lim} rad/s")
     return min(top, math.sqrt(soft2))
