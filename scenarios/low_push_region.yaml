@@ -11,6 +11,7 @@ controller_overrides:
     fallen_region:
       front: configs/viability/pepper_front.json
       left: configs/viability/pepper_left.json
+      right: configs/viability/pepper_right.json
 backend: pybullet
 duration: 3.0
 pushes:
