@@ -18,7 +18,7 @@ campaign:
   variants:
     paper: {}                                                     # the paper's controller
     nonlinear: {controller: ../configs/controllers/paper_nonlinear.yaml}  # paper + nonlinear tilt MPC
-    # recovery: {controller: ../configs/controllers/recovery.yaml}  # the recovery-oriented controller
+    recovery: {controller: ../configs/controllers/recovery.yaml}  # the recovery-oriented controller
   recovery_map:
     durations: [0.05, 0.2, 0.5]             # s
     directions: [behind, side, diagonal]    # pushing forward, to the left, forward-left (base frame)

@@ -1,4 +1,4 @@
-# The quick version of scenarios/recovery_map.yaml (2 cells, one variant; ~1 min on the reduced plant).
+# The quick version of scenarios/recovery_map.yaml (4 cells x 2 variants; ~10 min on the reduced plant, 2 cores).
 # Recovery map (issue 11): for every push duration x direction x speed, the largest constant push each
 # controller variant recovers (bracket search + bisection on the force), the tilt rate at the end of
 # that push measured open loop (the same push with the controller off: wheels hold the pre-push
@@ -7,7 +7,7 @@
 #   toolbox run scenarios/recovery_map_quick.yaml [--backend reduced|pybullet] [--workers 2]
 # writes reports/recovery_map_quick/report.md (+ .html, .png, results.json, runs/<cell>__<variant>/).
 name: recovery_map_quick
-description: Quick recovery map (0.05 s pushes from behind and the side, standing; paper controller).
+description: Quick recovery map (0.05 and 0.2 s pushes from behind and the side, standing; paper and recovery controllers side by side).
 robot: ../configs/robots/pepper.yaml
 controller: ../configs/controllers/paper.yaml
 backend: reduced
@@ -19,9 +19,9 @@ campaign:
   variants:
     paper: {}                                                     # the paper's controller
     # nonlinear: {controller: ../configs/controllers/paper_nonlinear.yaml}  # paper + nonlinear tilt MPC
-    # recovery: {controller: ../configs/controllers/recovery.yaml}  # the recovery-oriented controller
+    recovery: {controller: ../configs/controllers/recovery.yaml}  # the recovery-oriented controller
   recovery_map:
-    durations: [0.05]                       # s
+    durations: [0.05, 0.2]                  # s
     directions: [behind, side]
     speeds: [0.0]                           # m/s
     height: 0.9                             # m

@@ -252,7 +252,12 @@ def test_quick_map_end_to_end(tmp_path):
 
     path = ROOT / "scenarios" / "recovery_map_quick.yaml"
     sc = load_scenario(path)
-    rows = run_campaign(sc.data, path, sc.spec.campaign, tmp_path, "reduced", progress=False, workers=1)
+    # the 0.05 s cells of the paper controller only (the shipped file also has 0.2 s and recovery.yaml)
+    data = dict(sc.data)
+    data["campaign"] = {**data["campaign"], "variants": {"paper": {}}}
+    data["campaign"]["recovery_map"] = {**data["campaign"]["recovery_map"], "durations": [0.05]}
+    spec = load_campaign_spec(data["campaign"], str(path))
+    rows = run_campaign(data, path, spec, tmp_path, "reduced", progress=False, workers=1)
     assert len(rows) == 2 and all(r["recovered"] for r in rows)
     behind = next(r for r in rows if r["run"].startswith("behind"))
     assert 240.0 < behind["recovery_map"]["largest_force"] < 300.0
