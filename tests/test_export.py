@@ -351,3 +351,31 @@ def test_state_and_command_csv_round_trip(tmp_path):
     assert (tmp_path / "o.csv").read_text().splitlines()[
         1
     ] == "0,0,0,0,0,0,0,nan,0.1,0.3333333333333333,0.0,0.0,0.0,0.0"
+
+
+@pytest.fixture(scope="module")
+def short_command_export(tmp_path_factory):
+    """N = 6 with recovery.yaml's command options (lag compensation, first-sample tilt acceleration)."""
+    if shutil.which("cc") is None or shutil.which("make") is None:
+        pytest.skip("no C toolchain")
+    tmp = tmp_path_factory.mktemp("short_command_export")
+    command = {"base_velocity_time_constant": 0.02, "tilt_acceleration": "first_sample"}
+    ctrl_yaml = _controller_yaml(tmp, "short_command.yaml", horizon=6, command=command)
+    out = tmp / "export"
+    _, prep = export_controller(ROBOT_YAML, ctrl_yaml, out, prefix="tbx")
+    proc = run_make(out, "lib", "build/example", variables={"CASADI_OPT": "-O0"})
+    assert "warning" not in (proc.stdout + proc.stderr).lower()
+    return prep, ExportedLibrary(out / "build" / "libtbx.so", "tbx")
+
+
+def test_short_export_of_the_command_options_matches_python(short_command_export):
+    prep, lib = short_command_export
+    rc, cc = prep.robot_config, prep.controller_config
+    assert cc.command.base_velocity_time_constant == 0.02 and cc.command.tilt_acceleration == "first_sample"
+    shipped = [load_scenario(SCENARIOS / "strong_push.yaml")]
+    scenarios = [example_scenario(rc, cc), *(Scenario(s.spec, s.path, rc, cc) for s in shipped)]
+    recs = record_scenarios(scenarios, rc, cc, prep.mpcs)
+    cmp = compare(lib, prep.robot, cc, prep.mpcs, recs)
+    assert cmp.decisions_identical, cmp.first_mismatches
+    assert cmp.max_number_difference <= TOLERANCE
+    assert {"no_tilt", "tilt"} <= set(cmp.states_visited)
