@@ -126,14 +126,20 @@ def is_stale_temporary(path: Path, now: float | None = None) -> bool:
     m = _TMP_NAME.match(path.name)
     if m is None or not path.is_file() or path.is_symlink():
         return False
+    return writer_gone(m["host"], int(m["pid"]), path, now)
+
+
+def writer_gone(host: str, pid: int, stamp: Path, now: float | None = None) -> bool:
+    """Whether the writer ``(host, pid)`` of something whose modification time is that of ``stamp`` is
+    gone: ``stamp`` is older than :data:`STALE_AFTER_S`, or ``host`` is this host and ``pid`` (not this
+    process) no longer runs. False if ``stamp`` cannot be read."""
     try:
-        age = (time.time() if now is None else now) - path.stat().st_mtime
+        age = (time.time() if now is None else now) - stamp.stat().st_mtime
     except OSError:
         return False
     if age > STALE_AFTER_S:
         return True
-    pid = int(m["pid"])
-    return m["host"] == host_tag() and pid != os.getpid() and not pid_alive(pid)
+    return host == host_tag() and pid != os.getpid() and not pid_alive(pid)
 
 
 def remove_stale_temporaries(folder: str | Path, recursive: bool = True) -> list[Path]:

@@ -14,10 +14,9 @@ import os
 import re
 import shutil
 import tempfile
-import time
 from pathlib import Path
 
-from toolbox.atomic import STALE_AFTER_S, host_tag, pid_alive
+from toolbox.atomic import host_tag, writer_gone
 
 PREFIX = "toolbox_export_"
 MARKER = ".toolbox_export_staging"
@@ -36,14 +35,7 @@ def is_stale_staging(folder: Path, now: float | None = None) -> bool:
     m = _NAME.match(folder.name)
     if m is None or folder.is_symlink() or not folder.is_dir() or not (folder / MARKER).is_file():
         return False
-    try:
-        age = (time.time() if now is None else now) - (folder / MARKER).stat().st_mtime
-    except OSError:
-        return False
-    if age > STALE_AFTER_S:
-        return True
-    pid = int(m["pid"])
-    return m["host"] == host_tag() and pid != os.getpid() and not pid_alive(pid)
+    return writer_gone(m["host"], int(m["pid"]), folder / MARKER, now)
 
 
 def remove_stale_staging(parent: str | Path | None = None) -> list[Path]:

@@ -144,6 +144,20 @@ class ClarabelBackend:
         traj = qp.outputs(x[: qp.n_decision], p).full().ravel()
         return QpResult(x, traj, result, viol, int(sol.iterations))
 
+    def _inequalities(self, A, lba, uba, lbx, ubx) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The QP's constraints as ``S · x ≤ e`` (every one-sided row and bound, sign folded in) and
+        ``C_eq · x = d_eq``."""
+        eq_rows, ub_rows, lb_rows, ubx_idx, lbx_idx = self._blocks
+        n = self.qp.n_x
+        eye = np.eye(n)
+        # every inequality as  sign · (row · x) ≤ sign · bound  ⇔  g_i(x) = S_i · x − e_i ≤ 0
+        rows = np.vstack([A[ub_rows], A[lb_rows], eye[ubx_idx], eye[lbx_idx]]).reshape(-1, n)
+        bounds = np.concatenate([uba[ub_rows], lba[lb_rows], ubx[ubx_idx], lbx[lbx_idx]])
+        signs = np.concatenate(
+            [np.ones(len(ub_rows)), -np.ones(len(lb_rows)), np.ones(len(ubx_idx)), -np.ones(len(lbx_idx))]
+        )
+        return rows * signs[:, None], bounds * signs, A[eq_rows], uba[eq_rows]
+
     def _polish(self, x, z, s, q, A, lba, uba, lbx, ubx) -> tuple[np.ndarray, bool]:
         """Exact solution by a primal active-set method started at clarabel's point (kept only if it
         checks out).
@@ -159,17 +173,8 @@ class ClarabelBackend:
         with False. (An earlier version only swapped rows without the ratio test and cycled on the tilt
         QP at N·T ≥ 2.4 s, where clarabel's own answer was up to 25 % above the optimal objective.)
         """
-        eq_rows, ub_rows, lb_rows, ubx_idx, lbx_idx = self._blocks
-        n = self.qp.n_x
-        eye = np.eye(n)
-        # every inequality as  sign · (row · x) ≤ sign · bound  ⇔  g_i(x) = S_i · x − e_i ≤ 0
-        rows = np.vstack([A[ub_rows], A[lb_rows], eye[ubx_idx], eye[lbx_idx]]).reshape(-1, n)
-        bounds = np.concatenate([uba[ub_rows], lba[lb_rows], ubx[ubx_idx], lbx[lbx_idx]])
-        signs = np.concatenate(
-            [np.ones(len(ub_rows)), -np.ones(len(lb_rows)), np.ones(len(ubx_idx)), -np.ones(len(lbx_idx))]
-        )
-        S_rows, e = rows * signs[:, None], bounds * signs
-        C_eq, d_eq = A[eq_rows], uba[eq_rows]
+        S_rows, e, C_eq, d_eq = self._inequalities(A, lba, uba, lbx, ubx)
+        n, n_eq = self.qp.n_x, C_eq.shape[0]
         active = _independent_rows(C_eq, S_rows, z[self._n_eq :], s[self._n_eq :])
         feas_tol = self.cfg.primal_tolerance * 10
         xc = x.copy()
@@ -181,7 +186,7 @@ class ClarabelBackend:
                 sol = np.linalg.solve(K, np.concatenate([-q, d_eq, e[active]]))
             except np.linalg.LinAlgError:
                 return x, False
-            xt, lam = sol[:n], sol[n + len(eq_rows) :]
+            xt, lam = sol[:n], sol[n + n_eq :]
             step = xt - xc
             # ratio test on the rows outside the working set that the step moves towards their bound
             Sp = S_rows @ step if len(e) else np.zeros(0)
@@ -219,17 +224,8 @@ class ClarabelBackend:
         of the right sign (returned with True: a verified KKT point, hence the exact optimum of this
         strictly convex QP); otherwise clarabel's own answer is returned with False.
         """
-        eq_rows, ub_rows, lb_rows, ubx_idx, lbx_idx = self._blocks
-        n = self.qp.n_x
-        eye = np.eye(n)
-        # every inequality as  sign · (row · x) ≤ sign · bound  ⇔  g_i(x) = S_i · x − e_i ≤ 0
-        rows = np.vstack([A[ub_rows], A[lb_rows], eye[ubx_idx], eye[lbx_idx]]).reshape(-1, n)
-        bounds = np.concatenate([uba[ub_rows], lba[lb_rows], ubx[ubx_idx], lbx[lbx_idx]])
-        signs = np.concatenate(
-            [np.ones(len(ub_rows)), -np.ones(len(lb_rows)), np.ones(len(ubx_idx)), -np.ones(len(lbx_idx))]
-        )
-        S_rows, e = rows * signs[:, None], bounds * signs
-        C_eq, d_eq = A[eq_rows], uba[eq_rows]
+        S_rows, e, C_eq, d_eq = self._inequalities(A, lba, uba, lbx, ubx)
+        n, n_eq = self.qp.n_x, C_eq.shape[0]
         active = z[self._n_eq :] > s[self._n_eq :]
         feas_tol = self.cfg.primal_tolerance * 10
         for _ in range(self._polish_steps):
@@ -240,7 +236,7 @@ class ClarabelBackend:
                 sol = np.linalg.solve(K, np.concatenate([-q, d_eq, e[active]]))
             except np.linalg.LinAlgError:
                 return x, False
-            xp, lam = sol[:n], sol[n + len(eq_rows) :]
+            xp, lam = sol[:n], sol[n + n_eq :]
             lam_tol = 1e-9 * max(1.0, float(np.abs(sol[n:]).max(initial=0.0)))
             if lam.size and lam.min() < -lam_tol:
                 idx = np.where(active)[0]
