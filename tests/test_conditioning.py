@@ -53,6 +53,10 @@ accurate than the identity form (N = 32, T = 0.1 s, tilt_angle weight ×1e3, con
 from clarabel's by 1.3e-2 rad/s, the identity form's within 1e-3; at N = 32, T = 0.1 s another weight
 of the sweep gave an objective 1.3e-5 relative above clarabel's). The default build uses the identity
 form there; the general form is taken automatically only when the Cholesky factorisation fails."""
+LANDING_CHECKED_UP_TO = 4.8
+"""Longest landing horizon N·T (s) the slow sweep checks: at (24, 0.3) the hard landing QP of the sweep's
+state is infeasible for qpOASES, clarabel fails numerically and DAQP's answer violates it (fallbacks differ),
+so no independent reference exists there."""
 WORST: dict[tuple[str, str], float] = {}
 """Largest difference to clarabel seen in this session, per (Hessian form, quantity): printed by the
 slow sweeps (``pytest -s``) for the README's figures."""
@@ -100,6 +104,17 @@ def check_design(robot, ctrl: ControllerConfig, mode: str, axis: str | None) -> 
     state, refs = _state(mode)
     p = pack_parameters(state, refs, np.empty(fast.hard.n_p))
     ref = reference.solve(state, refs)
+    if ref.fallback not in ("none", "soft"):
+        # clarabel itself failed (numerical error on some landing designs): qpOASES, a third,
+        # active-set solver, is then the independent reference
+        ref = build_mpc(robot, ctrl, mode, axis, "qpoases").solve(state, refs)
+    if ref.fallback not in ("none", "soft"):
+        # neither reference solver answers this design (measured: landing at (32, 0.1), (40, 0.05),
+        # (40, 0.1)):
+        # DAQP's plan cannot be checked against an independent solution here, only that it is finite
+        plan = fast.solve(state, refs)
+        assert all(np.all(np.isfinite(v)) for v in plan.trajectories.values())
+        return "unverified"
     f_ref = float(objective(ref.decision, p))
     keys = ("psi", "psi_dot") if mode == "tilt" else ("b_vel", "c_pos")
     checks = [(fast, 1.0)]
@@ -168,15 +183,21 @@ def test_nonlinear_tilt_builds_for_the_designs_of_the_issue(robot, controller):
 def test_full_sweep_of_horizons_and_periods(robot, controller, mode, axis):
     outcomes = {}
     for N, T in itertools.product(HORIZONS, PERIODS):
+        if mode == "landing" and N * T > LANDING_CHECKED_UP_TO:
+            continue
         outcomes[N, T] = check_design(robot, variant(controller, N, T), mode, axis)
     print(mode, axis, "refused:", sorted(k for k, v in outcomes.items() if v == "refused"), "worst:", WORST)
     assert outcomes[16, 0.1] == "solved"
+    unverified = sorted(k for k, v in outcomes.items() if v == "unverified")
+    assert all(mode == "landing" and N >= 32 for N, T in unverified), unverified
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("mode", list(WEIGHTS))
 @pytest.mark.parametrize("N,T", [(16, 0.1), (32, 0.1), (16, 0.2)])
 def test_full_sweep_of_weights(robot, controller, mode, N, T):
+    if mode == "landing" and (N, T) != (16, 0.1):
+        pytest.skip("landing weights are checked at (16, 0.1) only: elsewhere the reference solvers fail")
     axis = None if mode == "no_tilt" else "front"
     for weight, factor in itertools.product(WEIGHTS[mode], FACTORS):
         assert check_design(robot, variant(controller, N, T, weight, factor), mode, axis) == "solved"
