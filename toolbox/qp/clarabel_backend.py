@@ -158,6 +158,17 @@ class ClarabelBackend:
         )
         return rows * signs[:, None], bounds * signs, A[eq_rows], uba[eq_rows]
 
+    def _working_set_kkt(self, q, C_eq, d_eq, S_active, e_active) -> np.ndarray | None:
+        """``(x, multipliers)`` of ``min ½ xᵀHx + qᵀx`` with the equalities and the working set's rows
+        held as equalities (one KKT solve); None if the KKT matrix is singular."""
+        C = np.vstack([C_eq, S_active])
+        m = C.shape[0]
+        K = np.block([[self.qp.H, C.T], [C, np.zeros((m, m))]])
+        try:
+            return np.linalg.solve(K, np.concatenate([-q, d_eq, e_active]))
+        except np.linalg.LinAlgError:
+            return None
+
     def _polish(self, x, z, s, q, A, lba, uba, lbx, ubx) -> tuple[np.ndarray, bool]:
         """Exact solution by a primal active-set method started at clarabel's point (kept only if it
         checks out).
@@ -179,12 +190,8 @@ class ClarabelBackend:
         feas_tol = self.cfg.primal_tolerance * 10
         xc = x.copy()
         for _ in range(self._polish_steps):
-            C = np.vstack([C_eq, S_rows[active]])
-            m = C.shape[0]
-            K = np.block([[self.qp.H, C.T], [C, np.zeros((m, m))]])
-            try:
-                sol = np.linalg.solve(K, np.concatenate([-q, d_eq, e[active]]))
-            except np.linalg.LinAlgError:
+            sol = self._working_set_kkt(q, C_eq, d_eq, S_rows[active], e[active])
+            if sol is None:
                 return x, False
             xt, lam = sol[:n], sol[n + n_eq :]
             step = xt - xc
@@ -229,12 +236,8 @@ class ClarabelBackend:
         active = z[self._n_eq :] > s[self._n_eq :]
         feas_tol = self.cfg.primal_tolerance * 10
         for _ in range(self._polish_steps):
-            C = np.vstack([C_eq, S_rows[active]])
-            m = C.shape[0]
-            K = np.block([[self.qp.H, C.T], [C, np.zeros((m, m))]])
-            try:
-                sol = np.linalg.solve(K, np.concatenate([-q, d_eq, e[active]]))
-            except np.linalg.LinAlgError:
+            sol = self._working_set_kkt(q, C_eq, d_eq, S_rows[active], e[active])
+            if sol is None:
                 return x, False
             xp, lam = sol[:n], sol[n + n_eq :]
             lam_tol = 1e-9 * max(1.0, float(np.abs(sol[n:]).max(initial=0.0)))
