@@ -45,6 +45,7 @@ from toolbox.exceptions import ConfigError
 from toolbox.model.config import AXIS_NAMES, ControllerConfig
 from toolbox.model.equations import tilt_dynamics_along_direction
 from toolbox.model.robot import Robot
+from toolbox.viability import ViabilityLimits, ViabilityRegion
 
 _PSI_LAST = math.pi / 2  # rad: the grid ends here (lying)
 _PROJECT_ROOT = Path(__file__).resolve().parents[2]
@@ -179,12 +180,6 @@ def region_bound(path: str | Path, robot: Robot, config: ControllerConfig, axis:
         p = _PROJECT_ROOT / p
     if not p.is_file():
         raise ConfigError(f"supervisor.fallen_region.{axis}: {path}: region file not found")
-    try:  # a lower stage, present once built
-        from toolbox.viability import ViabilityLimits, ViabilityRegion
-    except ImportError as exc:
-        raise ConfigError(
-            f"supervisor.fallen_region.{axis}: reading {path} needs the toolbox.viability package ({exc})"
-        ) from None
     limits = ViabilityLimits.from_configs(robot, config, axis)
     try:
         region = ViabilityRegion.from_json(p, robot=robot, limits=limits)
