@@ -75,3 +75,15 @@ def test_plant_options_are_validated_with_one_line_naming_the_field():
     with pytest.raises(ConfigError, match="not a bool"):
         ReducedPlantConfig(fallen_angle=True)
     assert np.isclose(ReducedPlantConfig(fallen_angle=1).fallen_angle, 1.0)  # an int is a number
+
+
+def test_a_scenario_may_name_a_registered_plant_and_no_other(recording):
+    """The scenario's ``backend`` is checked against the registry when it is validated, so a plant
+    registered after import is a valid backend, and an unknown one is a one-line error naming the field."""
+    from toolbox.experiments.scenario import ScenarioSpec
+
+    base = {"name": "s", "robot": "r.yaml", "controller": "c.yaml", "duration": 1.0}
+    assert ScenarioSpec.model_validate({**base, "backend": "recording"}).backend == "recording"
+    expected = r"backend[\s\S]*must be one of \['reduced', 'pybullet', 'recording'\]"
+    with pytest.raises(ValueError, match=expected):
+        ScenarioSpec.model_validate({**base, "backend": "mujoco"})

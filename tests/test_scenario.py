@@ -53,7 +53,7 @@ BAD = [
         "pushes.0.duration",
         "greater than 0",
     ),
-    ({"backend": "mujoco"}, "backend", "'reduced' or 'pybullet'"),
+    ({"backend": "mujoco"}, "backend", "must be one of ['reduced', 'pybullet']"),
     ({"controller_overrides": {"horizon": 1}}, "horizon", "greater than or equal to 2"),
 ]
 

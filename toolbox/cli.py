@@ -455,6 +455,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from toolbox.plants.registry import plant_names  # the backends a user may name
+
     parser = _Parser(prog="toolbox", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -479,7 +481,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run a scenario (closed loop) and write its report")
     p.add_argument("scenario", help="scenario file (YAML), e.g. scenarios/medium_push.yaml")
     p.add_argument(
-        "--backend", choices=["reduced", "pybullet"], help="simulation backend (default: the scenario's)"
+        "--backend", choices=plant_names(), help="simulation backend (default: the scenario's)"
     )
     p.add_argument("--out", help="output folder (default: reports/<scenario name>/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -497,7 +499,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario or campaign file (YAML)")
     p.add_argument(
         "--backend",
-        choices=["reduced", "pybullet"],
+        choices=plant_names(),
         default="pybullet",
         help="ground truth (default: pybullet)",
     )

@@ -24,9 +24,9 @@ import copy
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from toolbox.exceptions import ConfigError
 from toolbox.experiments.campaign_spec import CampaignSpec
@@ -78,7 +78,9 @@ class ScenarioSpec(_Strict):
     controller_overrides: dict[str, Any] = Field(
         default_factory=dict, description="Deep-merged into the controller config before validation."
     )
-    backend: Literal["reduced", "pybullet"] = Field(default="reduced", description="Simulation backend.")
+    backend: str = Field(
+        default="reduced", description="Simulation backend: a registered plant (toolbox.plants.registry)."
+    )
     duration: float = Field(gt=0.0, le=600.0, description="Simulated time, s.")
     initial: InitialSpec = Field(default_factory=InitialSpec)
     reference: ReferenceSpec = Field(default_factory=ReferenceSpec)
@@ -87,6 +89,14 @@ class ScenarioSpec(_Strict):
         default=None,
         description="Many runs of this scenario (see toolbox.experiments.campaign); null for one run.",
     )
+
+    @field_validator("backend")
+    @classmethod
+    def _registered_backend(cls, name: str) -> str:
+        names = plant_names()  # at validation time: a plant registered after import is accepted
+        if name not in names:
+            raise ValueError(f"must be one of {list(names)} (the registered plants), got {name!r}")
+        return name
 
     @model_validator(mode="after")
     def _pushes_inside_run(self) -> ScenarioSpec:
