@@ -623,6 +623,19 @@ def test_a_run_without_finite_values_or_successful_solves_is_invalid():
     assert "command_base_velocity" in run_invalid_reason(log)
 
 
+def test_non_finite_commands_are_counted_per_control_step():
+    import numpy as np
+
+    from toolbox.experiments.runner import non_finite_command_steps
+
+    log = {"command_base_velocity": np.zeros((6, 2)), "command_upper_body_velocity": np.zeros((6, 2))}
+    assert non_finite_command_steps(log) == 0
+    log["command_base_velocity"][1] = [np.nan, np.inf]  # one step, two components
+    log["command_upper_body_velocity"][4, 0] = -np.inf
+    log["command_upper_body_velocity"][1, 1] = np.nan  # the same step as above
+    assert non_finite_command_steps(log) == 2
+
+
 def test_rewriting_a_file_removes_the_temporary_of_its_killed_write(tmp_path):
     host, dead = atomic.host_tag(), _dead_pid()
     mine = tmp_path / f".summary.json.{host}-{dead}.abc_1234.tmp"

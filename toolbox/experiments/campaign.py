@@ -284,6 +284,48 @@ def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
     return result.summary
 
 
+def execute_run_recorded(payload: dict[str, Any]) -> dict[str, Any]:
+    """:func:`execute_run`, with a fault recorded as the run's result instead of raised (worker entry).
+
+    An exception inside the run (a solver crash, a non-finite force in a plant, a bug) writes the
+    traceback to ``<run>/error.txt`` and a ``summary.json`` whose ``error`` is its one-line message and
+    whose ``outcome`` is ``'error'``; the campaign goes on and its report counts the faults. The summary
+    carries the run's resume key like any other, so a rerun reuses it (the same inputs and code fail the
+    same way); changing a config or the code redoes it. ``KeyboardInterrupt`` and ``SystemExit`` are not
+    faults of the run: they stop the campaign.
+    """
+    marker = Path(payload["out"]) / RUNNING_MARKER
+    marker.parent.mkdir(parents=True, exist_ok=True)
+    marker.write_text(f"{os.getpid()}\n")
+    try:
+        return execute_run(payload)
+    except Exception as exc:  # noqa: BLE001 -- recorded as the run's result, see the docstring
+        import traceback
+
+        return record_fault(payload, f"{type(exc).__name__}: {exc}", traceback.format_exc())
+    finally:
+        marker.unlink(missing_ok=True)
+
+
+def record_fault(payload: dict[str, Any], error: str, details: str) -> dict[str, Any]:
+    """Write a faulted run's ``error.txt`` (``details``) and ``summary.json`` (``error``); its summary."""
+    run = payload["run"]["name"]
+    out = Path(payload["out"])
+    out.mkdir(parents=True, exist_ok=True)
+    line = " ".join(error.split()) or "unknown error"
+    summary = {
+        "run": run,
+        "spec_hash": payload["hash"],
+        "error": line,
+        "outcome": "error",
+        "recovered": False,
+        "fell": None,
+    }
+    atomic.write_text(out / "error.txt", details if details.endswith("\n") else details + "\n")
+    atomic.write_json(out / "summary.json", summary)  # last: the run is finished (with a fault)
+    return summary
+
+
 # --------------------------------------------------------------------------------------------------
 # Driver side
 # --------------------------------------------------------------------------------------------------
@@ -355,26 +397,67 @@ def run_campaign(
                     bar.update(1)
         elif n_workers == 1:
             for p in payloads:
-                s = execute_run(p)
+                s = execute_run_recorded(p)
                 done[s["run"]] = s
                 if bar is not None:
                     bar.update(1)
         else:
-            with ProcessPoolExecutor(max_workers=n_workers) as pool:
-                pending = {pool.submit(execute_run, p) for p in payloads}
-                while pending:
-                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for fut in finished:
-                        s = fut.result()
-                        done[s["run"]] = s
-                        if bar is not None:
-                            bar.update(1)
+            for s in _run_on_pool(payloads, n_workers):
+                done[s["run"]] = s
+                if bar is not None:
+                    bar.update(1)
     finally:
         if bar is not None:
             bar.close()
     summaries = [{"reused": False, **done[run.name]} for run, _ in runs if run.name in done]
     write_campaign_report(summaries, spec, scenario_data, out_dir)
     return summaries
+
+
+RUNNING_MARKER = ".running"
+"""A run folder's marker while a worker runs it (removed at its end): after a worker process died,
+it tells the runs that had started (suspects) from those that were only queued."""
+
+
+def _run_on_pool(payloads: list[dict[str, Any]], n_workers: int):
+    """Run the payloads on a local process pool; yield their summaries as they finish.
+
+    A worker process that dies (killed, out of memory, a crash in native code) breaks the pool: every
+    run not finished fails with it. The runs that had not started go to a fresh pool; the ones that had
+    (their folder holds :data:`RUNNING_MARKER`) are rerun one at a time, each alone in its own process,
+    and a run whose process dies alone is recorded as a fault (:func:`record_fault`): one bad run cannot
+    stop the campaign, and no other run is blamed for it.
+    """
+    from concurrent.futures.process import BrokenProcessPool
+
+    todo = list(payloads)
+    while todo:
+        queued: list[dict[str, Any]] = []
+        suspects: list[dict[str, Any]] = []
+        with ProcessPoolExecutor(max_workers=min(n_workers, len(todo))) as pool:
+            pending = {pool.submit(execute_run_recorded, p): p for p in todo}
+            while pending:
+                finished, _ = wait(set(pending), return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    p = pending.pop(fut)
+                    try:
+                        yield fut.result()
+                    except BrokenProcessPool:
+                        started = (Path(p["out"]) / RUNNING_MARKER).exists()
+                        (suspects if started else queued).append(p)
+        for p in suspects:
+            with ProcessPoolExecutor(max_workers=1) as alone:
+                try:
+                    yield alone.submit(execute_run_recorded, p).result()
+                except BrokenProcessPool:
+                    (Path(p["out"]) / RUNNING_MARKER).unlink(missing_ok=True)
+                    yield record_fault(
+                        p,
+                        "the worker process died while running this run alone",
+                        "The process running this run exited abnormally (killed, out of memory, or a "
+                        "crash in native code), also when it ran alone.\n",
+                    )
+        todo = queued
 
 
 def _run_on_dask(address: str, payloads: list[dict[str, Any]]):
@@ -388,7 +471,7 @@ def _run_on_dask(address: str, payloads: list[dict[str, Any]]):
     except OSError as exc:
         raise ToolboxError(f"--dask {address}: cannot reach the scheduler ({exc})") from None
     try:
-        futures = [client.submit(execute_run, p, pure=False) for p in payloads]
+        futures = [client.submit(execute_run_recorded, p, pure=False) for p in payloads]
         for fut in as_completed(futures):
             yield fut.result()
     finally:
@@ -403,10 +486,14 @@ def write_campaign_report(
 
     out.mkdir(parents=True, exist_ok=True)
     atomic.write_json(out / "results.json", summaries)
+    faults = [s for s in summaries if s.get("error")]
+    summaries = [s for s in summaries if not s.get("error")]
     if spec.report == "recovery_map":
         from toolbox.experiments.recovery_map import write_report
 
         write_report(summaries, scenario, out)
+        if faults:
+            atomic.write_text(out / "faults.md", _fault_note(faults, len(summaries) + len(faults)))
         return
     if spec.report == "fig8":
         md, png = fig8_report(summaries, scenario)
@@ -416,9 +503,36 @@ def write_campaign_report(
         md, png = comparison_report(summaries, scenario)
     else:
         md, png = table_report(summaries, scenario)
-    md += _reuse_note(summaries)
+    md += _fault_note(faults, len(summaries) + len(faults)) + _non_finite_note(summaries)
+    md += _reuse_note(summaries + faults)
     atomic.write_bytes(out / "report.png", png)
     atomic.write_text(out / "report.md", md)
+
+
+def _fault_note(faults: list[dict[str, Any]], total: int) -> str:
+    """The report's section on the runs that ended in a fault (an exception), or '' if none did."""
+    if not faults:
+        return ""
+    lines = [
+        "",
+        f"## Faults: {len(faults)} of {total} runs ended in an error (not counted above)",
+        "",
+        "| run | error |",
+        "| --- | --- |",
+    ]
+    for s in faults:
+        lines.append(f"| {s['run']} | {s['error'].replace('|', '/')} |")
+    lines += ["", "Each faulted run's traceback is in `runs/<run>/error.txt`.", ""]
+    return "\n".join(lines)
+
+
+def _non_finite_note(summaries: list[dict[str, Any]]) -> str:
+    """The report's line on runs that sent non-finite commands (a fault of their own), or ''."""
+    bad = [s for s in summaries if s.get("non_finite_commands")]
+    if not bad:
+        return ""
+    names = ", ".join(f"`{s['run']}` ({s['non_finite_commands']} steps)" for s in bad)
+    return f"\n**Non-finite commands** in {len(bad)} of {len(summaries)} runs (never recovered): {names}.\n"
 
 
 def _reuse_note(summaries: list[dict[str, Any]]) -> str:

@@ -23,6 +23,8 @@ Summary fields (SI units):
   ``invalid``;
 * ``invalid``: null, or why the run cannot count as a recovery whatever its end state: non-finite
   states or commands in the log, or every MPC solve of the run failed (:func:`run_invalid_reason`);
+* ``non_finite_commands``: how many control steps sent a command with a non-finite component (a fault
+  of its own, counted by campaign reports; such a run is also ``invalid``);
 * ``outcome``: one word for the above: 'recovered', 'fell', 'gave_up_standing' (the supervisor gave up,
   the robot did not fall) or 'not_recovered' (the run ends tilting or landing);
 * ``states``: supervisor states visited, in order, with entry times;
@@ -265,6 +267,18 @@ _FINITE_LOG_KEYS = (
 )
 
 
+_COMMAND_LOG_KEYS = ("command_base_velocity", "command_upper_body_velocity")
+"""The log's commands (what the controller sent the plant), counted by ``non_finite_commands``."""
+
+
+def non_finite_command_steps(a: dict[str, np.ndarray]) -> int:
+    """How many logged control steps sent the plant a command with a non-finite component."""
+    commands = [np.asarray(a[k]).reshape(len(a[k]), -1) for k in _COMMAND_LOG_KEYS if k in a]
+    if not commands:
+        return 0
+    return int(np.count_nonzero(~np.all(np.isfinite(np.hstack(commands)), axis=1)))
+
+
 def run_invalid_reason(a: dict[str, np.ndarray]) -> str | None:
     """Why the log ``a`` of a run cannot count as a recovery, or None: non-finite states or commands,
     or no MPC solve that succeeded (every control step fell back to the previous plan or zero jerk)."""
@@ -322,6 +336,7 @@ def summarize(
     recovered = (not fell) and final_state == "no_tilt" and a["tilt_axis"][-1] < 0
     invalid = run_invalid_reason(a)
     recovered = recovered and invalid is None
+    non_finite_commands = non_finite_command_steps(a)
     if recovered:
         outcome = "recovered"
     elif fell:
@@ -395,6 +410,7 @@ def summarize(
         "wall_time_s": float(wall_time),
         "realtime_factor": float(sim_time / wall_time) if wall_time > 0 else math.inf,
         "invalid": invalid,
+        "non_finite_commands": non_finite_commands,
         "psi_dot_impact_limit": controller.config.supervisor.psi_dot_impact_limit,
         "base_velocity_limit": controller.robot.limits.base_velocity,
     }

@@ -1,0 +1,96 @@
+"""Faults are results, not crashes: a run that raises, or whose worker process dies, is recorded in its
+folder and in the report, and the campaign goes on (the other runs' results are the ones they get alone)."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+import yaml
+
+from toolbox.experiments.campaign import run_campaign
+from toolbox.experiments.scenario import load_scenario
+from toolbox.plants import registry
+from toolbox.plants.reduced import ReducedPlant
+
+from .conftest import ROOT
+
+BAD_FORCE = 77.0  # N: the push the faulty plant cannot take
+
+
+class _Faulty(ReducedPlant):
+    """The reduced plant, which fails once a push of BAD_FORCE N acts on it: by raising (``kind='raise'``)
+    or by killing its own process (``kind='die'``, like a crash in native code)."""
+
+    kind = "raise"
+
+    def step(self, command, duration, pushes):
+        if any(abs(p.force[0] - BAD_FORCE) < 1e-9 for p in pushes):
+            if type(self).kind == "die":
+                os._exit(3)
+            raise RuntimeError("contact solver diverged")
+        return super().step(command, duration, pushes)
+
+
+@pytest.fixture
+def faulty(monkeypatch):
+    monkeypatch.setitem(registry._FACTORIES, "faulty", lambda robot, **o: _Faulty(robot, **o))
+    monkeypatch.setattr(_Faulty, "kind", "raise")
+    return _Faulty
+
+
+def _campaign(tmp_path, forces):
+    data = {
+        "name": "faults",
+        "robot": str(ROOT / "configs/robots/pepper.yaml"),
+        "controller": str(ROOT / "configs/controllers/paper.yaml"),
+        "backend": "faulty",
+        "duration": 1.0,
+        "pushes": [{"force": [60.0, 0, 0], "height": 0.9, "start": 0.1, "duration": 0.1}],
+        "campaign": {"grid": {"pushes.0.force": [[f, 0, 0] for f in forces]}},
+    }
+    path = tmp_path / "faults.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _run(path, out, workers):
+    sc = load_scenario(path)
+    return run_campaign(sc.data, path, sc.spec.campaign, out, "faulty", progress=False, workers=workers)
+
+
+def test_an_exception_in_a_run_is_recorded_and_the_campaign_goes_on(tmp_path, faulty):
+    path = _campaign(tmp_path, [40.0, BAD_FORCE, 50.0])
+    out = tmp_path / "out"
+    summaries = _run(path, out, workers=1)
+    by = {s["run"]: s for s in summaries}
+    assert len(by) == 3
+    bad = next(s for s in summaries if s.get("error"))
+    assert bad["error"] == "RuntimeError: contact solver diverged" and bad["outcome"] == "error"
+    assert bad["recovered"] is False
+    folder = out / "runs" / bad["run"]
+    assert "Traceback" in (folder / "error.txt").read_text() and "contact solver diverged" in (
+        folder / "error.txt"
+    ).read_text()
+    assert json.loads((folder / "summary.json").read_text())["error"] == bad["error"]
+    good = [s for s in summaries if not s.get("error")]
+    assert [s["outcome"] for s in good] == ["recovered", "recovered"]
+    report = (out / "report.md").read_text()
+    assert "Faults: 1 of 3 runs ended in an error" in report and bad["run"] in report
+    # the same runs alone on the plain reduced plant give the same results as inside the faulty campaign
+    alone = _run(_campaign(tmp_path / "..", [40.0, 50.0]), tmp_path / "alone", workers=1)
+    assert [s["psi_max"] for s in alone] == [s["psi_max"] for s in good]
+    # resumed: nothing redone, the fault included (same inputs, same code)
+    again = _run(path, out, workers=1)
+    assert all(s["reused"] for s in again)
+
+
+def test_a_worker_that_dies_is_recorded_and_the_other_runs_finish(tmp_path, faulty):
+    faulty.kind = "die"
+    path = _campaign(tmp_path, [40.0, BAD_FORCE, 50.0])
+    summaries = _run(path, tmp_path / "out", workers=2)
+    errors = [s for s in summaries if s.get("error")]
+    assert len(summaries) == 3 and len(errors) == 1
+    assert "worker process died" in errors[0]["error"] and "force77" in errors[0]["run"]
+    assert all(s["outcome"] == "recovered" for s in summaries if not s.get("error"))
