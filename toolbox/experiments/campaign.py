@@ -280,7 +280,7 @@ def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
 
         result.summary["open_loop"] = open_loop_push(scenario, backend)
         result.summary["psi_dot_d_open_loop"] = result.summary["open_loop"]["psi_dot_end"]
-    write_results(result, scenario, Path(payload["out"]))
+    write_results(result, scenario, Path(payload["out"]), plots=payload.get("run_plots", True))
     return result.summary
 
 
@@ -379,6 +379,7 @@ def run_campaign(
                 "backend": backend,
                 "hash": h,
                 "out": str(run_out),
+                "run_plots": spec.run_plots,
             }
         )
     n_workers = workers or spec.workers or os.cpu_count() or 1

@@ -78,6 +78,11 @@ class CampaignSpec(_Strict):
     open_loop: bool = Field(
         default=False, description="Every run also measures its push open loop (RunSpec.open_loop)."
     )
+    run_plots: bool = Field(
+        default=True,
+        description="Write each run's plots.png (false: summary and log only, about half a short run's "
+        "cost; large sampled campaigns).",
+    )
     recovery_map: RecoveryMapSpec | None = Field(
         default=None,
         description="Largest recovered push per duration × direction × speed and the recovery ratio "

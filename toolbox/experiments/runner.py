@@ -427,16 +427,22 @@ def _nonfinite_to_null(value: Any) -> Any:
     return value
 
 
-def write_results(result: RunResult, scenario: Scenario, out_dir: str | Path) -> dict[str, Path]:
-    """Write ``summary.json``, ``log.npz`` and ``plots.png`` into ``out_dir`` (atomically each)."""
+def write_results(
+    result: RunResult, scenario: Scenario, out_dir: str | Path, plots: bool = True
+) -> dict[str, Path]:
+    """Write ``summary.json``, ``log.npz`` and (with ``plots``) ``plots.png`` into ``out_dir``
+    (atomically each). Without plots a campaign run costs about half the time (the figure is most of a
+    short reduced-plant run's cost); the log holds everything the plot shows."""
     from toolbox.reports.plots import plot_run
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     atomic.remove_stale_temporaries(out, recursive=False)  # of a killed write into this folder
-    paths = {"log": out / "log.npz", "plots": out / "plots.png", "summary": out / "summary.json"}
+    paths = {"log": out / "log.npz", "summary": out / "summary.json"}
     atomic.write_npz(paths["log"], result.log)
-    atomic.write_bytes(paths["plots"], plot_run(result.log, result.summary, scenario))
+    if plots:
+        paths["plots"] = out / "plots.png"
+        atomic.write_bytes(paths["plots"], plot_run(result.log, result.summary, scenario))
     # last: its presence means the run is complete; JSON has no NaN (an invalid run may hold some)
     atomic.write_json(paths["summary"], _nonfinite_to_null(result.summary))
     return paths

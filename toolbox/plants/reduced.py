@@ -193,6 +193,12 @@ def _hermite_crossing(psi0: float, rate0: float, psi1: float, rate1: float, dt: 
     return s, min(rate, 0.0)
 
 
+_FUNCTIONS: dict[tuple[str, str], tuple[dict, dict]] = {}
+"""The plant's CasADi Functions by (robot config, plant options) content, so that the many runs of a
+campaign in one process build them once (~0.5 s each); at most ``_FUNCTIONS_KEPT`` kept."""
+_FUNCTIONS_KEPT = 8
+
+
 class ReducedPlant:
     """Reduced-model simulation backend (see the module docstring for the model).
 
@@ -212,7 +218,12 @@ class ReducedPlant:
     def __init__(self, robot: Robot, config: ReducedPlantConfig | None = None):
         self.robot = robot
         self.config = config if config is not None else ReducedPlantConfig()
-        steps, diags = self._build_functions()
+        key = (robot.config.model_dump_json(), self.config.model_dump_json())
+        if key not in _FUNCTIONS:  # pure Functions of the robot and the options: built once a process
+            if len(_FUNCTIONS) >= _FUNCTIONS_KEPT:
+                _FUNCTIONS.pop(next(iter(_FUNCTIONS)))
+            _FUNCTIONS[key] = self._build_functions()
+        steps, diags = _FUNCTIONS[key]
         self._steppers = {mode: _InPlaceFunction(f) for mode, f in steps.items()}
         self._diagnosers = {mode: _InPlaceFunction(f) for mode, f in diags.items()}
         self.last_impact_rate: float | None = None
