@@ -149,7 +149,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     _check_positive_int(args.workers, "--workers", 256)
     scenario = load_scenario(args.scenario)
-    out = Path(args.out) if args.out else Path("reports") / scenario.name
+    default_out = Path("reports") / scenario.name
+    if args.only is not None:
+        scenario = _campaign_run(scenario, args.only)
+        default_out = default_out / "replay" / scenario.name
+    out = Path(args.out) if args.out else default_out
     _check_writable(out)
     if scenario.spec.campaign is not None:
         for flag, given in (("--video", args.video), ("--gui", args.gui)):
@@ -192,6 +196,32 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _campaign_run(scenario, name: str):
+    """The run ``name`` of a campaign scenario, as a scenario of its own (``toolbox run FILE --only``)."""
+    from toolbox.experiments.campaign import expand_runs
+    from toolbox.experiments.scenario import parse_scenario
+
+    if scenario.spec.campaign is None:
+        raise ToolboxError(f"--only {name}: {scenario.path} is not a campaign (it has no campaign section)")
+    runs = expand_runs(scenario.data, scenario.spec.campaign)
+    match = [(run, data) for run, data in runs if run.name == name]
+    if not match:
+        import difflib
+
+        close = difflib.get_close_matches(name, [r.name for r, _ in runs], n=3)
+        hint = f"; did you mean {', '.join(close)}?" if close else f" (it has {len(runs)} runs)"
+        raise ToolboxError(f"--only {name}: no run of that name in {scenario.path}{hint}")
+    run, data = match[0]
+    if run.calibrate is not None or run.recovery is not None:
+        raise ToolboxError(
+            f"--only {name}: this run searches its push force (calibrate / recovery map); "
+            "run the campaign to replay it"
+        )
+    if run.sampled is not None:
+        print(f"{name}: seed {run.seed}, sampled {json.dumps(run.sampled)}")
+    return parse_scenario(data, scenario.path)
+
+
 def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
     from toolbox.experiments.campaign import run_campaign
     from toolbox.reports.plots import OUTCOME_LABELS, run_outcome
@@ -208,8 +238,13 @@ def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
         dask=args.dask,
     )
     recovered = sum(1 for s in summaries if s["recovered"])
-    print(f"{scenario.name} [{backend}]: {len(summaries)} runs, {recovered} recovered")
+    faults = [s for s in summaries if s.get("error")]
+    fault_text = f", {len(faults)} faulted (see report.md)" if faults else ""
+    print(f"{scenario.name} [{backend}]: {len(summaries)} runs, {recovered} recovered{fault_text}")
     for s in summaries:
+        if s.get("error"):
+            print(f"  {s['run']:<24} error: {s['error']}")
+            continue
         impact = "-" if s["psi_dot_impact"] is None else f"{s['psi_dot_impact']:.2f}"
         outcome = OUTCOME_LABELS[run_outcome(s)] if run_outcome(s) != "gave_up_standing" else "gave up"
         if s.get("invalid"):
@@ -488,6 +523,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="processes for a campaign (default: the machine's cores)")
     p.add_argument(
         "--dask", metavar="ADDRESS", help="run a campaign on this Dask scheduler (tcp://host:port)"
+    )
+    p.add_argument(
+        "--only", metavar="RUN", help="run only this run of a campaign, alone (e.g. random_0042)"
     )
     p.add_argument("--gui", action="store_true", help="open the PyBullet window (pybullet backend)")
     p.add_argument(

@@ -50,8 +50,9 @@ from toolbox.experiments.campaign_spec import (
 from toolbox.experiments.scenario import mpcs_for, with_push_force
 
 
-def set_path(data: dict[str, Any], path: str, value: Any) -> None:
-    """Set ``data[path]`` for a dotted ``path`` whose integer parts index lists ('pushes.0.force')."""
+def set_path(data: dict[str, Any], path: str, value: Any, where: str = "campaign.grid") -> None:
+    """Set ``data[path]`` for a dotted ``path`` whose integer parts index lists ('pushes.0.force');
+    a path that does not fit the data is a ConfigError naming ``where`` (the section it comes from)."""
     parts = path.split(".")
     node: Any = data
     for i, key in enumerate(parts):
@@ -64,7 +65,7 @@ def set_path(data: dict[str, Any], path: str, value: Any) -> None:
                 else:
                     node = node[idx]
             except (ValueError, IndexError):
-                raise ConfigError(f"campaign.grid path '{path}': no list element '{key}'") from None
+                raise ConfigError(f"{where} path '{path}': no list element '{key}'") from None
         elif isinstance(node, dict):
             if last:
                 node[key] = value
@@ -73,7 +74,7 @@ def set_path(data: dict[str, Any], path: str, value: Any) -> None:
                     node[key] = {}
                 node = node[key]
         else:
-            raise ConfigError(f"campaign.grid path '{path}': '{key}' is not inside a mapping or list")
+            raise ConfigError(f"{where} path '{path}': '{key}' is not inside a mapping or list")
 
 
 def expand_runs(base: dict[str, Any], spec: CampaignSpec) -> list[tuple[RunSpec, dict[str, Any]]]:
@@ -97,6 +98,17 @@ def expand_runs(base: dict[str, Any], spec: CampaignSpec) -> list[tuple[RunSpec,
             name = "grid_" + "_".join(label)
             d["name"] = name
             out.append((RunSpec(name=name), d))
+    if spec.random is not None:
+        from toolbox.experiments.random_spec import draw_run, run_name
+
+        for i in range(spec.random.runs):
+            d = copy.deepcopy(base)
+            values = draw_run(spec.random, i)
+            for p, v in values.items():
+                set_path(d, p, copy.deepcopy(v), where="campaign.random.sample")
+            name = run_name(spec.random, i)
+            d["name"] = name
+            out.append((RunSpec(name=name, sampled=values, seed=[spec.random.seed, i]), d))
     if spec.recovery_map is not None:
         from toolbox.experiments.recovery_map import cells
 
@@ -275,6 +287,9 @@ def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
     result.summary["calibration"] = calibration
     result.summary["push_force"] = [list(p["force"]) for p in data.get("pushes", [])]
     result.summary["paper"] = dict(run.paper)
+    if run.sampled is not None:
+        result.summary["sampled"] = run.sampled
+        result.summary["seed"] = run.seed
     if run.open_loop:
         from toolbox.experiments.open_loop import open_loop_push
 

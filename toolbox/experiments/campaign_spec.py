@@ -11,6 +11,7 @@ from typing import Any, Literal
 from pydantic import Field, ValidationError, model_validator
 
 from toolbox.exceptions import ConfigError
+from toolbox.experiments.random_spec import RandomSpec
 from toolbox.experiments.recovery_map_spec import CellSpec, RecoveryMapSpec
 from toolbox.model.config import _format_validation_error, validate_strict
 from toolbox.model.strict import Strict as _Strict
@@ -54,6 +55,12 @@ class RunSpec(_Strict):
         "'psi_dot_d_open_loop'; see toolbox.experiments.open_loop).",
     )
     recovery: CellSpec | None = Field(default=None, description="A recovery-map cell (set by recovery_map).")
+    sampled: dict[str, Any] | None = Field(
+        default=None, description="A random run's drawn values, path → value (set by campaign.random)."
+    )
+    seed: list[int] | None = Field(
+        default=None, description="A random run's seed: [campaign seed, run index] (set by campaign.random)."
+    )
 
 
 class CampaignSpec(_Strict):
@@ -83,6 +90,11 @@ class CampaignSpec(_Strict):
         description="Write each run's plots.png (false: summary and log only, about half a short run's "
         "cost; large sampled campaigns).",
     )
+    random: RandomSpec | None = Field(
+        default=None,
+        description="Seeded random runs: {runs: N, seed: S, sample: {dotted.path: distribution}} "
+        "(see toolbox.experiments.random_spec).",
+    )
     recovery_map: RecoveryMapSpec | None = Field(
         default=None,
         description="Largest recovered push per duration × direction × speed and the recovery ratio "
@@ -91,8 +103,8 @@ class CampaignSpec(_Strict):
 
     @model_validator(mode="after")
     def _not_empty(self) -> CampaignSpec:
-        if not self.runs and not self.grid and self.recovery_map is None:
-            raise ValueError("campaign needs 'runs' or 'grid' (or 'recovery_map')")
+        if not self.runs and not self.grid and self.recovery_map is None and self.random is None:
+            raise ValueError("campaign needs 'runs', 'grid' or 'random' (or 'recovery_map')")
         if (self.report == "recovery_map") != (self.recovery_map is not None):
             raise ValueError("report: recovery_map and a recovery_map section go together")
         for path, values in self.grid.items():
