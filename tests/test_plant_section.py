@@ -1,0 +1,147 @@
+"""The ``plant`` section of a scenario: the plant differs from the controller's model (robot overrides,
+options per backend), commands arrive ``control_delay`` periods late; bad sections are one-line errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from toolbox.exceptions import ConfigError
+from toolbox.experiments.open_loop import open_loop_push
+from toolbox.experiments.runner import run_scenario
+from toolbox.experiments.scenario import parse_scenario
+from toolbox.plants import registry
+from toolbox.plants.reduced import ReducedPlant
+
+from .conftest import ROOT
+
+PUSH_HEIGHT = 0.9  # m
+
+
+def _scenario(plant=None, force=60.0, duration=1.0, push_duration=0.5, **extra):
+    data = {
+        "name": "plant",
+        "robot": str(ROOT / "configs/robots/pepper.yaml"),
+        "controller": str(ROOT / "configs/controllers/paper.yaml"),
+        "backend": "reduced",
+        "duration": duration,
+        "pushes": [
+            {
+                "force": [force, 0, 0],
+                "height": PUSH_HEIGHT,
+                "start": 0.1,
+                "duration": push_duration,
+                "profile": "constant",
+            }
+        ],
+        **extra,
+    }
+    if plant is not None:
+        data["plant"] = plant
+    return parse_scenario(data, ROOT / "scenarios" / "plant.yaml")
+
+
+def _static_tilt_force(robot_config) -> float:
+    """Statics: standing still (wheels holding, upper body over the base), a horizontal push at height
+    h tips the robot about its front edge once F h exceeds g (m_b + m_c) d."""
+    rc = robot_config
+    mass = rc.base.mass + rc.upper_body.mass
+    return rc.gravity * mass * rc.tilt_axes["front"].d / PUSH_HEIGHT
+
+
+@pytest.mark.parametrize("scale", [1.2, 0.8])
+def test_an_overridden_plant_tips_at_its_own_static_threshold_not_the_models(scale):
+    model = _scenario().robot_config
+    mass = model.upper_body.mass * scale
+    plant = {"robot_overrides": {"upper_body": {"mass": mass}}}
+    sc = _scenario(plant)
+    assert sc.robot_config == model  # the controller keeps its model
+    assert sc.simulated_robot_config.upper_body.mass == pytest.approx(mass)
+    f_plant, f_model = _static_tilt_force(sc.simulated_robot_config), _static_tilt_force(model)
+    assert abs(f_plant / f_model - 1) > 0.03  # the two thresholds are told apart by the pushes below
+    for factor, tilts in ((0.985, False), (1.015, True)):
+        result = open_loop_push(_scenario(plant, force=factor * f_plant), "reduced")
+        assert (result["axis_end"] == "front") is tilts, (factor, result)
+    between = 0.5 * (f_plant + f_model)
+    lighter_tilts = open_loop_push(_scenario(force=between), "reduced")["axis_end"] == "front"
+    assert lighter_tilts is (scale > 1)
+
+
+class _Recording(ReducedPlant):
+    """The reduced plant, recording the base velocity set-point of every command it receives."""
+
+    received: list[np.ndarray] = []
+
+    def step(self, command, duration, pushes):
+        type(self).received.append(np.array(command.base_velocity, float))
+        return super().step(command, duration, pushes)
+
+
+@pytest.mark.parametrize("delay", [0, 1, 3])
+def test_commands_reach_the_plant_exactly_delay_periods_late(monkeypatch, delay):
+    monkeypatch.setitem(registry._FACTORIES, "recording", lambda robot, **o: _Recording(robot, **o))
+    _Recording.received = []
+    sc = _scenario(
+        {"control_delay": delay},
+        force=120.0,
+        duration=0.6,
+        push_duration=0.2,
+        initial={"base_velocity": [0.3, 0.0]},
+    )
+    result = run_scenario(sc, backend="recording")
+    sent = result.log["command_base_velocity"][:-1]  # the last row is the final state, no step follows
+    got = np.array(_Recording.received)
+    assert got.shape == sent.shape
+    assert np.array_equal(got[delay:], sent[: len(sent) - delay])
+    assert np.allclose(got[:delay], [0.3, 0.0])  # the initial base velocity held until the first arrives
+    assert np.ptp(sent[:, 0]) > 0.05  # the commands vary: a shift would show
+
+
+def test_plant_options_reach_the_reduced_plant(monkeypatch):
+    """plant.reduced reaches the plant the runner builds: its wheel loop has the configured time
+    constant (a velocity step answered as 1 − e^(−t/τ))."""
+    from toolbox.control.types import Command
+
+    built = []
+
+    def factory(robot, **options):
+        built.append(ReducedPlant(robot, **options))
+        return built[-1]
+
+    monkeypatch.setitem(registry._FACTORIES, "reduced", factory)
+    sc = _scenario({"reduced": {"base_velocity_time_constant": 0.1}}, duration=0.12, force=10.0)
+    run_scenario(sc, backend="reduced")
+    plant = built[0]
+    plant.reset()
+    v_set, tau = 0.1, 0.1  # m/s, s: a v_set / tau = 1 m/s² acceleration, below the 4 m/s² limit
+    for _ in range(10):
+        state = plant.step(Command(base_velocity=np.array([v_set, 0.0])), 0.01, [])
+    assert state.b[0, 1] == pytest.approx(v_set * (1 - np.exp(-0.1 / tau)), rel=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("plant", "needle"),
+    [
+        ({"control_delay": -1}, "plant.control_delay"),
+        ({"control_delay": 1.5}, "plant.control_delay"),
+        (
+            {"reduced": {"base_velocity_time_constant": -1}},
+            "field 'plant': reduced: ReducedPlantConfig: field 'base_velocity_time_constant'",
+        ),
+        ({"reduced": {"frobnicate": 1}}, "frobnicate"),
+        ({"pybullet": {"friction": 0}}, "pybullet: PybulletPlantConfig"),
+        ({"pybullet": {"estimator": {"nope": 1}}}, "estimator: unknown field(s) ['nope']"),
+        ({"robot_overrides": {"upper_body": {"mass": -3}}}, "with plant.robot_overrides of"),
+        ({"wind": 3}, "wind"),
+    ],
+)
+def test_bad_plant_sections_are_one_line_errors(plant, needle):
+    with pytest.raises(ConfigError) as err:
+        _scenario(plant)
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_robot_overrides_are_refused_by_the_pybullet_plant():
+    sc = _scenario({"robot_overrides": {"upper_body": {"mass": 13.0}}})
+    with pytest.raises(ConfigError, match="plant.robot_overrides: not available on the pybullet backend"):
+        run_scenario(sc, backend="pybullet")

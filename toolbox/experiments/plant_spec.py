@@ -1,0 +1,99 @@
+"""The ``plant`` section of a scenario: the simulated robot may differ from the controller's model.
+
+::
+
+    plant:
+      robot_overrides:               # deep-merged into the robot config for the plant only
+        upper_body: {mass: 24.0}     #   (the controller keeps the model of the robot config)
+      control_delay: 1               # control periods (≥ 0) between the controller's command and the plant
+      reduced:                       # options of the reduced plant (ReducedPlantConfig fields)
+        base_velocity_time_constant: 0.03
+      pybullet:                      # options of the PyBullet plant (PybulletPlantConfig fields) and
+        friction: 0.5                #   of its state estimator (PepperEstimatorConfig fields)
+        estimator: {imu_noise: {gyro_bias: [0.01, 0, 0]}}
+
+Each backend takes its own options; the section is validated whole at load (one line naming the field),
+whichever backend runs. ``robot_overrides`` change the reduced plant's two-mass model; the PyBullet
+plant's bodies come from the URDF and its link table, so it refuses ``robot_overrides`` (see
+:meth:`PlantSpec.options`). Its own module so that :mod:`toolbox.experiments.scenario` validates it
+without importing a simulator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from pydantic import Field, model_validator
+
+from toolbox.exceptions import ConfigError, ToolboxError
+from toolbox.model.strict import Strict as _Strict
+
+MAX_CONTROL_DELAY = 50
+
+
+class PlantSpec(_Strict):
+    """``plant``: how the simulated robot differs from the controller's model (see the module docstring)."""
+
+    robot_overrides: dict[str, Any] = Field(
+        default_factory=dict, description="Deep-merged into the robot config for the plant only."
+    )
+    control_delay: int = Field(
+        default=0,
+        ge=0,
+        le=MAX_CONTROL_DELAY,
+        description="Control periods between a command and the plant receiving it (≥ 0); before the "
+        "first command arrives the plant holds the initial base velocity.",
+    )
+    reduced: dict[str, Any] = Field(default_factory=dict, description="ReducedPlantConfig fields.")
+    pybullet: dict[str, Any] = Field(
+        default_factory=dict,
+        description="PybulletPlantConfig fields; 'estimator': PepperEstimatorConfig fields.",
+    )
+
+    @model_validator(mode="after")
+    def _options_valid(self) -> PlantSpec:
+        for backend in ("reduced", "pybullet"):
+            try:
+                self._backend_options(backend)
+            except (ConfigError, ToolboxError, TypeError) as exc:
+                raise ValueError(f"{backend}: {exc}") from None
+        return self
+
+    def _backend_options(self, backend: str) -> dict[str, Any]:
+        if backend == "reduced":
+            from toolbox.plants.reduced import ReducedPlantConfig
+
+            return {"config": ReducedPlantConfig(**self.reduced)} if self.reduced else {}
+        if backend == "pybullet":
+            from toolbox.estimation.estimator import ImuNoise, PepperEstimatorConfig
+            from toolbox.plants.pybullet.options import PybulletPlantConfig
+
+            fields = dict(self.pybullet)
+            estimator = fields.pop("estimator", None)
+            out: dict[str, Any] = {"config": PybulletPlantConfig(**fields)} if fields else {}
+            if estimator is not None:
+                if not isinstance(estimator, dict):
+                    raise ConfigError(f"estimator must map PepperEstimatorConfig fields, got {estimator!r}")
+                names = {f.name for f in dataclasses.fields(PepperEstimatorConfig)}
+                unknown = sorted(set(estimator) - names)
+                if unknown:
+                    raise ConfigError(f"estimator: unknown field(s) {unknown}; expected {sorted(names)}")
+                est = dict(estimator)
+                if isinstance(est.get("imu_noise"), dict):
+                    est["imu_noise"] = ImuNoise(**est["imu_noise"])
+                out["estimator"] = PepperEstimatorConfig(**est)
+            return out
+        return {}
+
+    def options(self, backend: str) -> dict[str, Any]:
+        """The plant factory's options for ``backend`` (:func:`toolbox.plants.registry.make_plant`).
+
+        Raises ConfigError if ``robot_overrides`` are asked of the PyBullet plant (its bodies are the
+        URDF's: changing them there is not implemented)."""
+        if backend == "pybullet" and self.robot_overrides:
+            raise ConfigError(
+                "plant.robot_overrides: not available on the pybullet backend (its bodies come from the "
+                "URDF and link table, which these overrides do not change); use the reduced backend"
+            )
+        return self._backend_options(backend)
