@@ -107,7 +107,7 @@ def test_process_pool_gives_the_same_results_as_one_process(tmp_path):
 
 
 def test_bad_campaigns_are_one_line_errors(tmp_path):
-    with pytest.raises(ConfigError, match="campaign needs 'runs' or 'grid'"):
+    with pytest.raises(ConfigError, match="campaign needs 'runs', 'grid' or 'random'"):
         load_scenario(_write(tmp_path, {}))
     with pytest.raises(ConfigError, match="force_min"):
         load_scenario(

@@ -107,8 +107,20 @@ def expand_runs(base: dict[str, Any], spec: CampaignSpec) -> list[tuple[RunSpec,
             for p, v in values.items():
                 set_path(d, p, copy.deepcopy(v), where="campaign.random.sample")
             name = run_name(spec.random, i)
-            d["name"] = name
-            out.append((RunSpec(name=name, sampled=values, seed=[spec.random.seed, i]), d))
+            seed = [spec.random.seed, i]
+            if not spec.random.paired_nominal:
+                d["name"] = name
+                out.append((RunSpec(name=name, sampled=values, seed=seed), d))
+                continue
+            d["name"] = f"{name}__mismatch"
+            out.append((RunSpec(name=d["name"], sampled=values, seed=seed), d))
+            nominal = copy.deepcopy(base)
+            nominal.pop("plant", None)
+            kept = {p: v for p, v in values.items() if not p.startswith("plant.")}
+            for p, v in kept.items():
+                set_path(nominal, p, copy.deepcopy(v), where="campaign.random.sample")
+            nominal["name"] = f"{name}__nominal"
+            out.append((RunSpec(name=nominal["name"], sampled=kept, seed=seed), nominal))
     if spec.recovery_map is not None:
         from toolbox.experiments.recovery_map import cells
 
@@ -214,7 +226,6 @@ def finished_summary(summary_path: Path, key: str, name: str) -> dict[str, Any] 
 # --------------------------------------------------------------------------------------------------
 # Worker side (runs in the process pool)
 # --------------------------------------------------------------------------------------------------
-
 
 
 def calibrate_force(data: dict[str, Any], path: Path, cal: CalibrateSpec, backend: str) -> dict[str, Any]:
@@ -346,7 +357,9 @@ def record_fault(payload: dict[str, Any], error: str, details: str) -> dict[str,
 # --------------------------------------------------------------------------------------------------
 
 
-def resolve_runs(runs: list[tuple[RunSpec, dict[str, Any]]], path: Path) -> list[Any]:
+def resolve_runs(
+    runs: list[tuple[RunSpec, dict[str, Any]]], path: Path, backend: str | None = None
+) -> list[Any]:
     """Each run's :class:`~toolbox.experiments.scenario.Scenario` (configs loaded and validated);
     :class:`ConfigError` naming the run at the first invalid one (a grid value, an override)."""
     from toolbox.experiments.scenario import parse_scenario
@@ -354,7 +367,10 @@ def resolve_runs(runs: list[tuple[RunSpec, dict[str, Any]]], path: Path) -> list
     resolved = []
     for run, data in runs:
         try:
-            resolved.append(parse_scenario(data, path))
+            sc = parse_scenario(data, path)
+            if backend is not None and backend in ("reduced", "pybullet"):
+                sc.spec.plant.options(backend)  # e.g. robot overrides the backend cannot take
+            resolved.append(sc)
         except ConfigError as exc:
             raise ConfigError(f"campaign run '{run.name}': {exc}") from None
     return resolved
@@ -376,7 +392,7 @@ def run_campaign(
     or, with ``dask`` (or the spec's ``dask``) the address of a Dask scheduler, to that cluster.
     """
     runs = expand_runs(scenario_data, spec)  # run names unique, else ConfigError
-    resolved = resolve_runs(runs, path)  # every run validated before any starts
+    resolved = resolve_runs(runs, path, backend)  # every run validated before any starts
     payloads, done = [], {}
     atomic.remove_stale_temporaries(out_dir)  # left by a killed campaign
     for (run, data), sc in zip(runs, resolved, strict=True):
@@ -426,7 +442,7 @@ def run_campaign(
         if bar is not None:
             bar.close()
     summaries = [{"reused": False, **done[run.name]} for run, _ in runs if run.name in done]
-    write_campaign_report(summaries, spec, scenario_data, out_dir)
+    write_campaign_report(summaries, spec, scenario_data, out_dir, source=path)
     return summaries
 
 
@@ -495,7 +511,7 @@ def _run_on_dask(address: str, payloads: list[dict[str, Any]]):
 
 
 def write_campaign_report(
-    summaries: list[dict[str, Any]], spec: CampaignSpec, scenario: dict, out: Path
+    summaries: list[dict[str, Any]], spec: CampaignSpec, scenario: dict, out: Path, source: Path | None = None
 ) -> None:
     """``results.json``, ``report.md`` and ``report.png`` of a campaign."""
     from toolbox.reports.campaign_report import fig8_report, table_report
@@ -510,6 +526,17 @@ def write_campaign_report(
         write_report(summaries, scenario, out)
         if faults:
             atomic.write_text(out / "faults.md", _fault_note(faults, len(summaries) + len(faults)))
+        return
+    if spec.report == "robustness":
+        from toolbox.reports.html import markdown_html
+        from toolbox.reports.robustness_report import robustness_report
+
+        md, figs = robustness_report(summaries + faults, scenario, source=str(source or "FILE"))
+        md += _reuse_note(summaries + faults)
+        for name, data in figs.items():
+            atomic.write_bytes(out / name, data)
+        atomic.write_text(out / "report.md", md)
+        atomic.write_text(out / "report.html", markdown_html(md, figs))
         return
     if spec.report == "fig8":
         md, png = fig8_report(summaries, scenario)
@@ -561,7 +588,6 @@ def _reuse_note(summaries: list[dict[str, Any]]) -> str:
         f"\n{len(reused)} of {len(summaries)} runs reused from a previous invocation (same resume key: run, "
         f"scenario, resolved robot and controller configs, backend, toolbox version): {names}.\n"
     )
-
 
 
 __all__ = [

@@ -81,7 +81,9 @@ class CampaignSpec(_Strict):
         "deep-merged last (e.g. {linear: {}, baseline: {controller_overrides: {supervisor: "
         "{enabled: false}}}}).",
     )
-    report: Literal["table", "fig8", "comparison", "recovery_map"] = Field(default="table")
+    report: Literal["table", "fig8", "comparison", "recovery_map", "robustness"] = Field(
+        default="table", description="The campaign report (robustness: for random campaigns)."
+    )
     open_loop: bool = Field(
         default=False, description="Every run also measures its push open loop (RunSpec.open_loop)."
     )

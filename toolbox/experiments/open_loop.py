@@ -85,8 +85,11 @@ def open_loop_push(
     spec = scenario.spec
     if not spec.pushes:
         raise ConfigError(f"{scenario.path}: the open-loop push measure needs at least one push")
-    robot = Robot(scenario.robot_config)
-    plant = make_plant(backend or spec.backend, robot, **(plant_options or {}))
+    from toolbox.experiments.runner import plant_robot, scenario_plant_options
+
+    backend = backend or spec.backend
+    robot = plant_robot(scenario)  # the same plant as the closed-loop run (plant section included)
+    plant = make_plant(backend, robot, **scenario_plant_options(scenario, backend, plant_options))
     pushes = list(spec.pushes)
     push_end = max(p.start + p.duration for p in spec.pushes)
     dt = scenario.controller_config.resolve_period

@@ -15,7 +15,8 @@
 Distributions: ``uniform: [low, high]``; ``normal: {mean, std, low, high}`` (truncated to [low, high],
 by the inverse CDF, so it never loops); ``integer: [low, high]`` (both ends included); ``choice: [v, …]``
 (any values, lists included, equally likely); ``polar: {magnitude: D, angle_deg: D, z: 0}`` (a vector
-``[m cos θ, m sin θ, z]``: a push force by magnitude and direction in the world frame, θ from +x toward +y).
+``[m cos θ, m sin θ, z]``: a push force by magnitude and direction in the world frame, θ from +x toward +y;
+``z: null`` gives the planar ``[m cos θ, m sin θ]``, e.g. an initial base velocity).
 
 **Reproducibility.** Run ``i``'s value at path ``p`` is drawn from its own generator seeded by
 ``(seed, i, crc32(p))`` (NumPy's ``SeedSequence``): it depends only on the seed, the run's index and the
@@ -132,13 +133,13 @@ class PolarParameters(_Strict):
 
     magnitude: dict[str, Any]
     angle_deg: dict[str, Any]
-    z: float = 0.0
+    z: float | None = 0.0  # None: a planar 2-vector [m cos θ, m sin θ] (e.g. a base velocity)
 
     @model_validator(mode="after")
     def _laws(self) -> PolarParameters:
         for name in ("magnitude", "angle_deg"):
             parse_distribution(getattr(self, name), f"polar.{name}", scalar=True)
-        if not math.isfinite(self.z):
+        if self.z is not None and not math.isfinite(self.z):
             raise ValueError("polar.z must be finite")
         return self
 
@@ -152,7 +153,8 @@ class Polar(_Strict):
         p = self.polar
         m = float(parse_distribution(p.magnitude, "magnitude", scalar=True).draw(rng))
         theta = math.radians(float(parse_distribution(p.angle_deg, "angle_deg", scalar=True).draw(rng)))
-        return [m * math.cos(theta), m * math.sin(theta), float(p.z)]
+        planar = [m * math.cos(theta), m * math.sin(theta)]
+        return planar if p.z is None else [*planar, float(p.z)]
 
 
 DISTRIBUTIONS: dict[str, type[_Strict]] = {
@@ -187,6 +189,13 @@ class RandomSpec(_Strict):
     seed: int = Field(ge=0, le=2**63 - 1, description="Seed of every draw (with the run index and path).")
     sample: dict[str, dict[str, Any]] = Field(
         min_length=1, description="Dotted scenario path → distribution ({uniform: [lo, hi]}, …)."
+    )
+
+    paired_nominal: bool = Field(
+        default=False,
+        description="Each random run twice, with the same draws: '<run>__mismatch' as drawn and "
+        "'<run>__nominal' without the scenario's plant section nor the sampled plant.* paths (the plant "
+        "is the controller's model), so that the report compares the same pushes with and without mismatch.",
     )
 
     @model_validator(mode="after")

@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -59,7 +59,8 @@ from toolbox import atomic
 from toolbox.control.controller import Controller, MpcSet
 from toolbox.control.recovery_bound import actuated_outer_bound, passive_bound
 from toolbox.control.supervisor import STATES
-from toolbox.exceptions import ToolboxError
+from toolbox.control.types import Command
+from toolbox.exceptions import ConfigError, ToolboxError
 from toolbox.experiments.scenario import Scenario
 from toolbox.model.config import AXIS_NAMES
 from toolbox.model.robot import Robot
@@ -79,6 +80,22 @@ class RunResult:
     summary: dict[str, Any]
     log: dict[str, np.ndarray]
     fine_log: dict[str, np.ndarray] | None = None
+
+
+def plant_robot(scenario: Scenario) -> Robot:
+    """The robot the plant simulates: the scenario's, with ``plant.robot_overrides`` if any."""
+    return Robot(scenario.simulated_robot_config)
+
+
+def scenario_plant_options(
+    scenario: Scenario, backend: str, extra: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The plant factory's options: the scenario's ``plant`` section for ``backend``, then ``extra``
+    (a caller's options, e.g. ``gui``) on top. A backend without options in the section gets ``extra``."""
+    options = scenario.spec.plant.options(backend) if backend in ("reduced", "pybullet") else {}
+    if scenario.spec.plant.robot_overrides and backend not in ("reduced", "pybullet"):
+        raise ConfigError(f"plant.robot_overrides: backend {backend!r} does not take them")
+    return {**options, **(extra or {})}
 
 
 def run_scenario(
@@ -110,7 +127,15 @@ def run_scenario(
     )
     dt = ctrl_cfg.resolve_period
     n = int(round(spec.duration / dt))
-    plant = make_plant(backend, robot, **(plant_options or {}))
+    plant = make_plant(
+        backend, plant_robot(scenario), **scenario_plant_options(scenario, backend, plant_options)
+    )
+    # plant.control_delay: the plant receives the command of ``delay`` periods earlier; until the
+    # first one arrives it holds the initial base velocity (what a robot standing or driving does)
+    delay = spec.plant.control_delay
+    in_flight: deque[Command] = deque(
+        Command(base_velocity=np.array(spec.initial.base_velocity, float)) for _ in range(delay)
+    )
     try:  # the plant is closed (its simulator released) whatever happens in the loop
         plant.reset(base_velocity=np.array(spec.initial.base_velocity, float), yaw=spec.initial.yaw)
         log = _Log(n + 1)
@@ -135,11 +160,13 @@ def run_scenario(
             t2 = clock()
             log.record(k, t, plant.truth(), seen, out)
             t3 = clock()
+            in_flight.append(out.command)
+            applied = in_flight.popleft()
             if fine is None:
-                plant.step(out.command, dt, pushes)
+                plant.step(applied, dt, pushes)
             else:
                 for s in range(fine_substeps):
-                    plant.step(out.command, dt / fine_substeps, pushes)
+                    plant.step(applied, dt / fine_substeps, pushes)
                     fine.record(k * fine_substeps + s + 1, plant.truth())
             t4 = clock()
             split["estimation"] += t1 - t0

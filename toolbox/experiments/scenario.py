@@ -30,12 +30,14 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from toolbox.exceptions import ConfigError
 from toolbox.experiments.campaign_spec import CampaignSpec
+from toolbox.experiments.plant_spec import PlantSpec
 from toolbox.model.config import (
     ControllerConfig,
     RobotConfig,
     _format_validation_error,
     load_robot,
     parse_controller,
+    parse_robot,
     read_yaml,
     validate_strict,
 )
@@ -85,6 +87,11 @@ class ScenarioSpec(_Strict):
     initial: InitialSpec = Field(default_factory=InitialSpec)
     reference: ReferenceSpec = Field(default_factory=ReferenceSpec)
     pushes: list[Push] = Field(default_factory=list, description="External pushes.")
+    plant: PlantSpec = Field(
+        default_factory=PlantSpec,
+        description="How the simulated robot differs from the controller's model (see "
+        "toolbox.experiments.plant_spec): robot_overrides, control_delay, per-backend options.",
+    )
     campaign: CampaignSpec | None = Field(
         default=None,
         description="Many runs of this scenario (see toolbox.experiments.campaign); null for one run.",
@@ -97,6 +104,15 @@ class ScenarioSpec(_Strict):
         if name not in names:
             raise ValueError(f"must be one of {list(names)} (the registered plants), got {name!r}")
         return name
+
+    @model_validator(mode="after")
+    def _plant_fits_backend(self) -> ScenarioSpec:
+        if self.backend == "pybullet" and self.plant.robot_overrides:
+            raise ValueError(
+                "plant.robot_overrides: not available on the pybullet backend (its bodies come from the "
+                "URDF and link table); use backend: reduced"
+            )
+        return self
 
     @model_validator(mode="after")
     def _pushes_inside_run(self) -> ScenarioSpec:
@@ -115,6 +131,13 @@ class Scenario:
     robot_config: RobotConfig
     controller_config: ControllerConfig
     data: dict[str, Any] | None = None
+    plant_robot_config: RobotConfig | None = None
+    """The plant's robot when ``plant.robot_overrides`` make it differ from the controller's model."""
+
+    @property
+    def simulated_robot_config(self) -> RobotConfig:
+        """The robot config the plant simulates (``robot_config`` unless overridden for the plant)."""
+        return self.plant_robot_config if self.plant_robot_config is not None else self.robot_config
 
     @property
     def name(self) -> str:
@@ -149,13 +172,18 @@ def parse_scenario(data: dict[str, Any], path: Path) -> Scenario:
     ctrl_data = deep_merge(read_yaml(ctrl_path), spec.controller_overrides)
     where = f"{ctrl_path} with the overrides of {source}" if spec.controller_overrides else str(ctrl_path)
     controller_config = parse_controller(ctrl_data, where)
-    return Scenario(spec, path, robot_config, controller_config, data)
+    plant_robot = None
+    if spec.plant.robot_overrides:
+        plant_data = deep_merge(read_yaml(robot_path), spec.plant.robot_overrides)
+        plant_robot = parse_robot(plant_data, f"{robot_path} with plant.robot_overrides of {source}")
+    return Scenario(spec, path, robot_config, controller_config, data, plant_robot)
 
 
 def load_scenario(path: str | Path) -> Scenario:
     """Load and validate ``path``; raises :class:`~toolbox.exceptions.ConfigError` with one line."""
     p = Path(path)
     return parse_scenario(read_yaml(p), p)
+
 
 _MPC_CACHE: dict[str, Any] = {}  # per worker process: MPCs condensed once per configuration
 

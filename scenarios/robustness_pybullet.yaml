@@ -1,0 +1,27 @@
+# Robustness of the paper's controller on the rigid-body robot: random pushes from every direction up to
+# about its recovery limit, with late commands and biased IMUs (the estimator's), standing or driving.
+# Replay one run alone: toolbox run scenarios/robustness_pybullet.yaml --only random_0042__mismatch.
+# The robot's bodies are the URDF's (no robot overrides on PyBullet; see scenarios/robustness.yaml for
+# mass and CoM mismatch on the reduced plant).
+name: robustness_pybullet
+description: Random pushes (all directions, 0.2 s, up to about the paper controller's limit) on PyBullet with 0-2 periods of delay and IMU biases (gyro up to 0.02 rad/s, accelerometer up to 0.1 m/s²), standing or driving up to 0.5 m/s.
+robot: ../configs/robots/pepper.yaml
+controller: ../configs/controllers/paper.yaml
+backend: pybullet
+duration: 3.0
+pushes:
+  - {force: [60.0, 0.0, 0.0], height: 0.9, start: 0.3, duration: 0.2, profile: constant}
+campaign:
+  report: robustness
+  run_plots: false
+  random:
+    runs: 100
+    seed: 2027
+    paired_nominal: true
+    sample:
+      pushes.0.force: {polar: {magnitude: {uniform: [20.0, 90.0]}, angle_deg: {uniform: [0.0, 360.0]}}}
+      pushes.0.height: {uniform: [0.6, 1.0]}
+      initial.base_velocity: {polar: {magnitude: {uniform: [0.0, 0.5]}, angle_deg: {uniform: [0.0, 360.0]}, z: null}}
+      plant.control_delay: {integer: [0, 2]}
+      plant.pybullet.estimator.imu_noise.gyro_bias: {polar: {magnitude: {uniform: [0.0, 0.02]}, angle_deg: {uniform: [0.0, 360.0]}}}
+      plant.pybullet.estimator.imu_noise.accel_bias: {polar: {magnitude: {uniform: [0.0, 0.1]}, angle_deg: {uniform: [0.0, 360.0]}}}
