@@ -9,7 +9,7 @@ import pytest
 from toolbox.exceptions import ConfigError
 from toolbox.experiments.open_loop import open_loop_push
 from toolbox.experiments.runner import run_scenario
-from toolbox.experiments.scenario import parse_scenario
+from toolbox.experiments.scenario import mpcs_for, parse_scenario
 from toolbox.plants import registry
 from toolbox.plants.reduced import ReducedPlant
 
@@ -39,6 +39,10 @@ def _scenario(plant=None, force=60.0, duration=1.0, push_duration=0.5, **extra):
     if plant is not None:
         data["plant"] = plant
     return parse_scenario(data, ROOT / "scenarios" / "plant.yaml")
+
+
+def _run(scenario):
+    return run_scenario(scenario, mpcs=mpcs_for(scenario))  # the MPCs condensed once for the module
 
 
 def _static_tilt_force(robot_config) -> float:
@@ -88,7 +92,7 @@ def test_commands_reach_the_plant_exactly_delay_periods_late(monkeypatch, delay)
         push_duration=0.2,
         initial={"base_velocity": [0.3, 0.0]},
     )
-    result = run_scenario(sc, backend="recording")
+    result = run_scenario(sc, backend="recording", mpcs=mpcs_for(sc))
     sent = result.log["command_base_velocity"][:-1]  # the last row is the final state, no step follows
     got = np.array(_Recording.received)
     assert got.shape == sent.shape
@@ -110,7 +114,7 @@ def test_plant_options_reach_the_reduced_plant(monkeypatch):
 
     monkeypatch.setitem(registry._FACTORIES, "reduced", factory)
     sc = _scenario({"reduced": {"base_velocity_time_constant": 0.1}}, duration=0.12, force=10.0)
-    run_scenario(sc, backend="reduced")
+    run_scenario(sc, backend="reduced", mpcs=mpcs_for(sc))
     plant = built[0]
     plant.reset()
     v_set, tau = 0.1, 0.1  # m/s, s: a v_set / tau = 1 m/s² acceleration, below the 4 m/s² limit
@@ -145,3 +149,30 @@ def test_robot_overrides_are_refused_by_the_pybullet_plant():
     sc = _scenario({"robot_overrides": {"upper_body": {"mass": 13.0}}})
     with pytest.raises(ConfigError, match="plant.robot_overrides: not available on the pybullet backend"):
         run_scenario(sc, backend="pybullet")
+
+
+def test_observation_dropouts_repeat_the_previous_observation_at_the_given_rate(monkeypatch):
+    """With observation_dropout p, the controller gets the previous observation again on a fraction p of
+    the periods (binomial bounds), and the same seed drops the same periods."""
+    import toolbox.experiments.runner as runner
+
+    given: list[list[object]] = []
+
+    class Recording(runner.Controller):
+        def step(self, t, seen):
+            given[-1].append(seen)
+            return super().step(t, seen)
+
+    monkeypatch.setattr(runner, "Controller", Recording)
+    p, n_runs = 0.3, 2
+    for _ in range(n_runs):
+        given.append([])
+        _run(_scenario({"observation_dropout": p, "seed": 5}, duration=2.0, force=10.0))
+    first, second = given
+    repeats = [first[k] is first[k - 1] for k in range(1, len(first))]
+    n = len(repeats)
+    assert abs(sum(repeats) - p * n) < 4 * np.sqrt(n * p * (1 - p))
+    assert [second[k] is second[k - 1] for k in range(1, len(second))] == repeats  # seeded
+    given.append([])
+    _run(_scenario(duration=0.4, force=10.0))
+    assert not any(given[-1][k] is given[-1][k - 1] for k in range(1, len(given[-1])))

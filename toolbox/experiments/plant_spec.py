@@ -6,6 +6,8 @@
       robot_overrides:               # deep-merged into the robot config for the plant only
         upper_body: {mass: 24.0}     #   (the controller keeps the model of the robot config)
       control_delay: 1               # control periods (≥ 0) between the controller's command and the plant
+      observation_dropout: 0.05      # probability per period that the controller gets the previous
+      seed: 0                        #   observation again (a sensor dropout), seeded
       reduced:                       # options of the reduced plant (ReducedPlantConfig fields)
         base_velocity_time_constant: 0.03
       pybullet:                      # options of the PyBullet plant (PybulletPlantConfig fields) and
@@ -45,6 +47,14 @@ class PlantSpec(_Strict):
         description="Control periods between a command and the plant receiving it (≥ 0); before the "
         "first command arrives the plant holds the initial base velocity.",
     )
+    observation_dropout: float = Field(
+        default=0.0,
+        ge=0.0,
+        lt=1.0,
+        description="Probability per control period that the controller's observation is lost and it "
+        "gets the previous one again (a sensor dropout), in [0, 1).",
+    )
+    seed: int = Field(default=0, ge=0, le=2**63 - 1, description="Seed of the dropouts.")
     reduced: dict[str, Any] = Field(default_factory=dict, description="ReducedPlantConfig fields.")
     pybullet: dict[str, Any] = Field(
         default_factory=dict,

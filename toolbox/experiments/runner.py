@@ -120,6 +120,7 @@ def run_scenario(
     robot = Robot(scenario.robot_config)
     ctrl_cfg = scenario.controller_config
     backend = backend or spec.backend
+    options = scenario_plant_options(scenario, backend, plant_options)  # refused before any build
     pushes = list(spec.pushes)
     refs = References(base_velocity=np.array(spec.reference.base_velocity, float))
     controller = Controller(
@@ -127,12 +128,13 @@ def run_scenario(
     )
     dt = ctrl_cfg.resolve_period
     n = int(round(spec.duration / dt))
-    plant = make_plant(
-        backend, plant_robot(scenario), **scenario_plant_options(scenario, backend, plant_options)
-    )
+    plant = make_plant(backend, plant_robot(scenario), **options)
     # plant.control_delay: the plant receives the command of ``delay`` periods earlier; until the
     # first one arrives it holds the initial base velocity (what a robot standing or driving does)
     delay = spec.plant.control_delay
+    dropout = spec.plant.observation_dropout
+    dropouts = np.random.default_rng(spec.plant.seed)
+    previous_seen = None
     in_flight: deque[Command] = deque(
         Command(base_velocity=np.array(spec.initial.base_velocity, float)) for _ in range(delay)
     )
@@ -155,6 +157,9 @@ def run_scenario(
             t = k * dt
             t0 = clock()
             seen = plant.observe()
+            if dropout > 0.0 and k > 0 and dropouts.random() < dropout:
+                seen = previous_seen  # the observation is lost: the controller gets the last one again
+            previous_seen = seen
             t1 = clock()
             out = controller.step(t, seen)
             t2 = clock()
