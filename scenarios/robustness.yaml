@@ -7,9 +7,9 @@
 #   PyBullet: scenarios/robustness_pybullet.yaml (200 draws; no robot overrides: the PyBullet plant's
 #   bodies are the URDF's)
 # Not sampled here: wheel positions (a robot config's edge distances d must match its wheels, so they
-# cannot be drawn independently) and ground slopes (not modelled by the plants yet).
+# cannot be drawn independently).
 name: robustness
-description: Random pushes (all directions, 0.2 s, up to about the paper controller's limit) on a mismatched reduced plant (upper-body mass ±20 %, CoM height ±2 cm, 0-2 periods of delay), standing or driving up to 0.5 m/s.
+description: Random pushes (all directions, 0.2 s, up to about the paper controller's limit) on a mismatched reduced plant (upper-body mass ±20 %, CoM height ±2 cm, 0-2 periods of delay, slopes up to 5°), standing or driving up to 0.5 m/s.
 robot: ../configs/robots/pepper.yaml
 controller: ../configs/controllers/paper.yaml
 backend: reduced
@@ -30,3 +30,5 @@ campaign:
       plant.robot_overrides.upper_body.mass: {uniform: [9.871, 14.807]}         # 12.339 kg ± 20 %
       plant.robot_overrides.upper_body.com_height: {uniform: [0.7428, 0.7828]}  # 0.7628 m ± 2 cm
       plant.control_delay: {integer: [0, 2]}
+      plant.slope.angle_deg: {uniform: [0.0, 5.0]}
+      plant.slope.direction_deg: {uniform: [0.0, 360.0]}

@@ -4,7 +4,7 @@
 # The robot's bodies are the URDF's (no robot overrides on PyBullet; see scenarios/robustness.yaml for
 # mass and CoM mismatch on the reduced plant).
 name: robustness_pybullet
-description: Random pushes (all directions, 0.2 s, up to about the paper controller's limit) on PyBullet with 0-2 periods of delay and IMU biases (gyro up to 0.02 rad/s, accelerometer up to 0.1 m/s²), standing or driving up to 0.5 m/s.
+description: Random pushes (all directions, 0.2 s, up to about the paper controller's limit) on PyBullet with 0-2 periods of delay, slopes up to 5° and IMU biases (gyro up to 0.02 rad/s, accelerometer up to 0.1 m/s²), standing or driving up to 0.5 m/s.
 robot: ../configs/robots/pepper.yaml
 controller: ../configs/controllers/paper.yaml
 backend: pybullet
@@ -23,5 +23,7 @@ campaign:
       pushes.0.height: {uniform: [0.6, 1.0]}
       initial.base_velocity: {polar: {magnitude: {uniform: [0.0, 0.5]}, angle_deg: {uniform: [0.0, 360.0]}, z: null}}
       plant.control_delay: {integer: [0, 2]}
+      plant.slope.angle_deg: {uniform: [0.0, 5.0]}
+      plant.slope.direction_deg: {uniform: [0.0, 360.0]}
       plant.pybullet.estimator.imu_noise.gyro_bias: {polar: {magnitude: {uniform: [0.0, 0.02]}, angle_deg: {uniform: [0.0, 360.0]}}}
       plant.pybullet.estimator.imu_noise.accel_bias: {polar: {magnitude: {uniform: [0.0, 0.1]}, angle_deg: {uniform: [0.0, 360.0]}}}

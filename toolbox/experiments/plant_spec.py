@@ -8,6 +8,7 @@
       control_delay: 1               # control periods (≥ 0) between the controller's command and the plant
       observation_dropout: 0.05      # probability per period that the controller gets the previous
       seed: 0                        #   observation again (a sensor dropout), seeded
+      slope: {angle_deg: 5, direction_deg: 90}   # ground plane descending toward +y (both backends)
       reduced:                       # options of the reduced plant (ReducedPlantConfig fields)
         base_velocity_time_constant: 0.03
       pybullet:                      # options of the PyBullet plant (PybulletPlantConfig fields) and
@@ -24,6 +25,7 @@ without importing a simulator.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 from pydantic import Field, model_validator
@@ -32,6 +34,15 @@ from toolbox.exceptions import ConfigError, ToolboxError
 from toolbox.model.strict import Strict as _Strict
 
 MAX_CONTROL_DELAY = 50
+
+
+class SlopeSpec(_Strict):
+    """A ground plane tilted by ``angle_deg`` (degrees, ≤ 20), descending toward ``direction_deg``
+    (degrees in the world frame, from +x toward +y): a tilted plane on PyBullet, gravity rotated into
+    the slope frame on the reduced plant."""
+
+    angle_deg: float = Field(ge=0.0, le=20.0)
+    direction_deg: float = Field(default=0.0, ge=-360.0, le=360.0)
 
 
 class PlantSpec(_Strict):
@@ -55,6 +66,7 @@ class PlantSpec(_Strict):
         "gets the previous one again (a sensor dropout), in [0, 1).",
     )
     seed: int = Field(default=0, ge=0, le=2**63 - 1, description="Seed of the dropouts.")
+    slope: SlopeSpec | None = Field(default=None, description="Ground slope (both backends); null: flat.")
     reduced: dict[str, Any] = Field(default_factory=dict, description="ReducedPlantConfig fields.")
     pybullet: dict[str, Any] = Field(
         default_factory=dict,
@@ -74,13 +86,15 @@ class PlantSpec(_Strict):
         if backend == "reduced":
             from toolbox.plants.reduced import ReducedPlantConfig
 
-            return {"config": ReducedPlantConfig(**self.reduced)} if self.reduced else {}
+            fields = {**self.reduced, **self._slope_fields(self.reduced)}
+            return {"config": ReducedPlantConfig(**fields)} if fields else {}
         if backend == "pybullet":
             from toolbox.estimation.estimator import ImuNoise, PepperEstimatorConfig
             from toolbox.plants.pybullet.options import PybulletPlantConfig
 
             fields = dict(self.pybullet)
             estimator = fields.pop("estimator", None)
+            fields.update(self._slope_fields(fields))
             out: dict[str, Any] = {"config": PybulletPlantConfig(**fields)} if fields else {}
             if estimator is not None:
                 if not isinstance(estimator, dict):
@@ -95,6 +109,18 @@ class PlantSpec(_Strict):
                 out["estimator"] = PepperEstimatorConfig(**est)
             return out
         return {}
+
+    def _slope_fields(self, given: dict[str, Any]) -> dict[str, float]:
+        """The plant config fields of ``slope`` (radians); an error if the backend's own options set them."""
+        if self.slope is None:
+            return {}
+        both = sorted({"slope_angle", "slope_direction"} & set(given))
+        if both:
+            raise ConfigError(f"{both[0]}: give the slope once, as plant.slope (degrees)")
+        return {
+            "slope_angle": math.radians(self.slope.angle_deg),
+            "slope_direction": math.radians(self.slope.direction_deg),
+        }
 
     def options(self, backend: str) -> dict[str, Any]:
         """The plant factory's options for ``backend`` (:func:`toolbox.plants.registry.make_plant`).

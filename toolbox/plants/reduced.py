@@ -37,6 +37,7 @@ relative to it), as :mod:`toolbox.control.types` specifies.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Literal
@@ -65,6 +66,10 @@ _NDIAG = 11
 _NPRM = _NCMD + 18 + 1
 
 
+MAX_SLOPE_ANGLE = math.radians(20.0)
+"""The steepest ground plane a plant takes, rad (20°)."""
+
+
 class ReducedPlantConfig(StrictOptions):
     """Options of the reduced-model plant (SI units).
 
@@ -78,6 +83,13 @@ class ReducedPlantConfig(StrictOptions):
             ``robot.limits.upper_body_reach`` of the base frame (the joint limits).
         clamp_base_velocity: True to clamp the base velocity set-point to ±``robot.limits.base_velocity``
             per world axis (the wheel motors' speed).
+        slope_angle: angle α of the ground plane to the horizontal, rad, in [0, MAX_SLOPE_ANGLE]. The
+            plant's frame is the slope's (z along its normal): gravity has the normal part g cos α and
+            the part g sin α down the slope, applied as a constant force M g sin α at the robot's CoM
+            height (the two CoMs lie on the robot's axis at rest; the upper-body offset moves the
+            upper body's part by at most the reach, a second-order effect). Not part of the reported
+            ``push_force``.
+        slope_direction: direction of steepest descent in the slope frame, rad from +x toward +y.
     """
 
     base_velocity_time_constant: FiniteFloat = Field(default=0.02, gt=0.0, le=1.0)
@@ -86,6 +98,8 @@ class ReducedPlantConfig(StrictOptions):
     fallen_angle: FiniteFloat = Field(default=math.pi / 2 - 0.05, gt=0.0, le=math.pi / 2)
     clamp_upper_body_to_reach: StrictBool = True
     clamp_base_velocity: StrictBool = True
+    slope_angle: FiniteFloat = Field(default=0.0, ge=0.0, le=MAX_SLOPE_ANGLE)
+    slope_direction: FiniteFloat = Field(default=0.0, ge=-2 * math.pi, le=2 * math.pi)
 
     @model_validator(mode="after")
     def _internal_step_resolves_the_loops(self) -> ReducedPlantConfig:
@@ -218,6 +232,14 @@ class ReducedPlant:
     def __init__(self, robot: Robot, config: ReducedPlantConfig | None = None):
         self.robot = robot
         self.config = config if config is not None else ReducedPlantConfig()
+        alpha, beta = self.config.slope_angle, self.config.slope_direction
+        g = robot.params.g
+        self._params = dataclasses.replace(robot.params, g=g * math.cos(alpha))  # the normal part
+        P = robot.params
+        z_com = (P.m_b * P.l + P.m_c * P.h) / P.total_mass
+        downhill = np.array([math.cos(beta), math.sin(beta), 0.0])
+        self._slope_force = P.total_mass * g * math.sin(alpha) * downhill  # N, slope frame
+        self._slope_height_moment = z_com * self._slope_force
         key = (robot.config.model_dump_json(), self.config.model_dump_json())
         if key not in _FUNCTIONS:  # pure Functions of the robot and the options: built once a process
             if len(_FUNCTIONS) >= _FUNCTIONS_KEPT:
@@ -242,7 +264,7 @@ class ReducedPlant:
         ``prm = [command (5); F0, G0, F_mid, G_mid, F1, G1 (3 each); dt]`` (the diagnostics at the end
         use F1, G1); ``diag(x, [command (5); F; G]) -> diag`` (see the ``_DIAG_*`` layout).
         """
-        P = self.robot.params
+        P = self._params  # the robot's, with gravity's normal part on a slope
         cfg = self.config
         limits = self.robot.limits
         tau_b, tau_c = cfg.base_velocity_time_constant, cfg.upper_body_time_constant
@@ -429,9 +451,10 @@ class ReducedPlant:
             if self._fallen:
                 self._t, self._push_now = t1, p1
                 continue
-            prm[5:8], prm[8:11] = p0.force, p0.height_moment
-            prm[11:14], prm[14:17] = p_mid.force, p_mid.height_moment
-            prm[17:20], prm[20:23] = p1.force, p1.height_moment
+            sf, sg = self._slope_force, self._slope_height_moment  # zero on flat ground
+            prm[5:8], prm[8:11] = p0.force + sf, p0.height_moment + sg
+            prm[11:14], prm[14:17] = p_mid.force + sf, p_mid.height_moment + sg
+            prm[17:20], prm[20:23] = p1.force + sf, p1.height_moment + sg
             prm[23] = dt
             psi_prev, psi_dot_prev = float(self._x[_PSI]), float(self._x[_PSID])
             out = self._steppers[self._axis](self._x, prm)
@@ -492,7 +515,13 @@ class ReducedPlant:
         off if the CoP is outside the support triangle."""
         if self._fallen:
             return
-        pd = np.concatenate([self._cmd, self._push_now.force, self._push_now.height_moment])
+        pd = np.concatenate(
+            [
+                self._cmd,
+                self._push_now.force + self._slope_force,
+                self._push_now.height_moment + self._slope_height_moment,
+            ]
+        )
         self._diag[:] = self._diagnosers[self._axis](self._x, pd)
         self.contact_normal_force = float(self._diag[_DIAG_FZ])
         if self._axis is None:

@@ -59,6 +59,10 @@ class PybulletPlantConfig(StrictOptions):
         settle_time: time the robot stands still (wheels holding) at reset before t = 0, s, ≥ 0.
         estimator_period: period at which an estimator given to the plant is updated, s (≥ timestep).
         links_path: the link table YAML (default: the shipped ``configs/robots/pepper_links.yaml``).
+        slope_angle: angle α of the ground plane to the horizontal, rad, in [0, 20°]: the world frame
+            is the slope's (the ground plane z = 0, gravity g (sin α cos β, sin α sin β, −cos α)),
+            which is a tilted plane seen from the slope; the IMU measures the true specific force.
+        slope_direction: β, direction of steepest descent in the slope frame, rad from +x toward +y.
     """
 
     timestep: FiniteFloat = Field(default=0.001, gt=0.0, le=0.005)
@@ -88,6 +92,8 @@ class PybulletPlantConfig(StrictOptions):
     settle_time: FiniteFloat = Field(default=0.05, ge=0.0)
     estimator_period: FiniteFloat = 0.01
     links_path: StrictStr | None = Field(default=None, min_length=1)
+    slope_angle: FiniteFloat = Field(default=0.0, ge=0.0, le=math.radians(20.0))
+    slope_direction: FiniteFloat = Field(default=0.0, ge=-2 * math.pi, le=2 * math.pi)
 
     @model_validator(mode="after")
     def _consistent(self) -> PybulletPlantConfig:

@@ -185,6 +185,13 @@ class PybulletPlant(UpperBodyIk, PlantSensors, WheelTraction, PlantTruth):
             if j not in self.table.joints:
                 raise ConfigError(f"link table has no joint {j!r}")
         self._g = float(robot.config.gravity)
+        a, b = self.config.slope_angle, self.config.slope_direction
+        # gravity in the slope frame (the world of this simulation); (0, 0, -g) on flat ground
+        self._gravity = (
+            self._g * math.sin(a) * math.cos(b),
+            self._g * math.sin(a) * math.sin(b),
+            -self._g * math.cos(a),
+        )
         self._dt = cfg.timestep
         self._window = max(1, int(round(cfg.acceleration_window / cfg.timestep)))
         self._estimator_every = max(1, int(round(cfg.estimator_period / cfg.timestep)))
@@ -204,7 +211,7 @@ class PybulletPlant(UpperBodyIk, PlantSensors, WheelTraction, PlantTruth):
         self._cid = p.connect(p.GUI if self.config.gui else p.DIRECT)
         if self._cid < 0:
             raise RuntimeError("could not connect to PyBullet")
-        p.setGravity(0.0, 0.0, -self._g, physicsClientId=self._cid)
+        p.setGravity(*self._gravity, physicsClientId=self._cid)
         p.setPhysicsEngineParameter(
             fixedTimeStep=self._dt,
             numSolverIterations=self.config.solver_iterations,

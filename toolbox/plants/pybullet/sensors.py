@@ -88,9 +88,10 @@ class PlantSensors:
         rx, ry, rz = r00 * x + r01 * y + r02 * z, r10 * x + r11 * y + r12 * z, r20 * x + r21 * y + r22 * z
         # ω × r, then a_O + α × r + ω × (ω × r) − g
         ux, uy, uz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
-        fx = ax + by * rz - bz * ry + wy * uz - wz * uy
-        fy = ay + bz * rx - bx * rz + wz * ux - wx * uz
-        fz = az + bx * ry - by * rx + wx * uy - wy * ux + self._g
+        gx, gy, gz = self._gravity
+        fx = ax + by * rz - bz * ry + wy * uz - wz * uy - gx
+        fy = ay + bz * rx - bx * rz + wz * ux - wx * uz - gy
+        fz = az + bx * ry - by * rx + wx * uy - wy * ux - gz
         return ImuSample(
             t=self._t,
             gyro=self._to_base_frame(wx, wy, wz),
