@@ -14,6 +14,9 @@ A scenario file becomes a campaign when it has a ``campaign`` section::
         pushes.0.force: [[40, 0, 0], [60, 0, 0]]
         pushes.0.duration: [0.2, 0.4]
       open_loop: false              # true: every run also measures its push with the controller off
+      random:                       # or/and seeded random runs (toolbox.experiments.random_spec)
+        {runs: 1000, seed: 7, sample: {pushes.0.height: {uniform: [0.4, 1.1]}}}
+      run_plots: true               # false: no per-run plots.png (large campaigns)
       recovery_map: null            # or the cells of a recovery map (report: recovery_map), see
                                     # toolbox.experiments.recovery_map
 
@@ -22,8 +25,10 @@ last, with the run's resume key, :func:`resume_key`). Re-running the campaign re
 summary is valid and has the same key, so an interrupted campaign resumes without redoing finished
 runs; the key covers the run, the scenario, the content of the robot and controller configs (after
 overrides), the backend and the toolbox version, so an edited config redoes the runs. The report says
-which runs were reused (``reused`` in ``results.json``). Run names are unique (a grid value -90
-is ``m90``), and a campaign whose names would still collide is refused before anything runs.
+which runs were reused (``reused`` in ``results.json``). A run that raises is a result, not a crash
+(:func:`execute_run_recorded`: ``error.txt``, a summary with ``error``); a worker process that dies is
+found by rerunning alone the runs it had started (:func:`_run_on_pool`). Run names are unique (a grid
+value -90 is ``m90``), and a campaign whose names would still collide is refused before anything runs.
 """
 
 from __future__ import annotations
