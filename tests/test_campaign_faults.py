@@ -70,9 +70,10 @@ def test_an_exception_in_a_run_is_recorded_and_the_campaign_goes_on(tmp_path, fa
     assert bad["error"] == "RuntimeError: contact solver diverged" and bad["outcome"] == "error"
     assert bad["recovered"] is False
     folder = out / "runs" / bad["run"]
-    assert "Traceback" in (folder / "error.txt").read_text() and "contact solver diverged" in (
-        folder / "error.txt"
-    ).read_text()
+    assert (
+        "Traceback" in (folder / "error.txt").read_text()
+        and "contact solver diverged" in (folder / "error.txt").read_text()
+    )
     assert json.loads((folder / "summary.json").read_text())["error"] == bad["error"]
     good = [s for s in summaries if not s.get("error")]
     assert [s["outcome"] for s in good] == ["recovered", "recovered"]
@@ -94,3 +95,56 @@ def test_a_worker_that_dies_is_recorded_and_the_other_runs_finish(tmp_path, faul
     assert len(summaries) == 3 and len(errors) == 1
     assert "worker process died" in errors[0]["error"] and "force77" in errors[0]["run"]
     assert all(s["outcome"] == "recovered" for s in summaries if not s.get("error"))
+
+
+def test_a_random_campaign_interrupted_by_sigint_resumes_without_redoing_or_blaming(tmp_path):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) stops a 2-worker random
+    campaign; no run is recorded as a fault, and the rerun reuses every finished run and does the rest."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    data = {
+        "name": "interrupted",
+        "robot": str(ROOT / "configs/robots/pepper.yaml"),
+        "controller": str(ROOT / "configs/controllers/paper.yaml"),
+        "backend": "reduced",
+        "duration": 1.0,
+        "pushes": [{"force": [60.0, 0, 0], "height": 0.9, "start": 0.1, "duration": 0.1}],
+        "campaign": {
+            "run_plots": False,
+            "random": {"runs": 8, "seed": 1, "sample": {"pushes.0.height": {"uniform": [0.6, 1.0]}}},
+        },
+    }
+    path = tmp_path / "interrupted.yaml"
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "toolbox.cli", "run", str(path), "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(
+        [*cmd, "--workers", "2"],
+        cwd=ROOT,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        deadline = time.monotonic() + 300
+        while len(list(out.glob("runs/*/summary.json"))) < 2 and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.stderr.read()
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode != 0
+    finished = {p.parent.name: p.stat().st_mtime_ns for p in out.glob("runs/*/summary.json")}
+    assert 2 <= len(finished) < 8
+    assert not any(json.loads((out / "runs" / n / "summary.json").read_text()).get("error") for n in finished)
+    sc = load_scenario(path)
+    summaries = run_campaign(sc.data, path, sc.spec.campaign, out, "reduced", progress=False, workers=2)
+    assert len(summaries) == 8 and not any(s.get("error") for s in summaries)
+    assert {s["run"] for s in summaries if s["reused"]} == set(finished)
+    assert all((out / "runs" / n / "summary.json").stat().st_mtime_ns == t for n, t in finished.items())
