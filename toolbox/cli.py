@@ -23,6 +23,7 @@ from pathlib import Path
 from toolbox.exceptions import ToolboxError
 
 EXIT_USAGE = 2
+VIDEO_FPS_3D = 12.5  # frames/s of a --view 3d video (one picture every 4 control periods of 20 ms)
 
 
 def _load_state_arg(text: str):
@@ -168,11 +169,23 @@ def cmd_run(args: argparse.Namespace) -> int:
         plant_options["gui"] = True
     if args.video:
         _check_video(args.video)
+    if args.view == "3d" and not args.video:
+        raise ToolboxError("--view 3d applies to --video")
+    if args.view == "3d" and backend != "pybullet":
+        raise ToolboxError("--view 3d needs the pybullet backend (its camera renders the robot itself)")
     result = run_scenario(
-        scenario, backend=backend, progress=not args.no_progress, plant_options=plant_options
+        scenario,
+        backend=backend,
+        progress=not args.no_progress,
+        plant_options=plant_options,
+        camera_fps=VIDEO_FPS_3D if args.view == "3d" else None,
     )
     paths = write_results(result, scenario, out)
-    if args.video:
+    if args.video and args.view == "3d":
+        from toolbox.reports.animation import write_frames
+
+        paths["video"] = write_frames(result.frames or [], args.video, VIDEO_FPS_3D)
+    elif args.video:
         from toolbox.model.robot import Robot
         from toolbox.reports.animation import render_video
 
@@ -479,6 +492,8 @@ def cmd_viability(args: argparse.Namespace) -> int:
             f"{out_dir / 'viability.json'}, {out_dir / 'viability.png'}"
         )
     return 0 if not region.failed else 1
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with its usage errors as one line ``toolbox: error: …`` (exit 2), like every other error
     (``--help`` still prints the usage)."""
@@ -515,21 +530,24 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run a scenario (closed loop) and write its report")
     p.add_argument("scenario", help="scenario file (YAML), e.g. scenarios/medium_push.yaml")
-    p.add_argument(
-        "--backend", choices=plant_names(), help="simulation backend (default: the scenario's)"
-    )
+    p.add_argument("--backend", choices=plant_names(), help="simulation backend (default: the scenario's)")
     p.add_argument("--out", help="output folder (default: reports/<scenario name>/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--workers", type=int, help="processes for a campaign (default: the machine's cores)")
     p.add_argument(
         "--dask", metavar="ADDRESS", help="run a campaign on this Dask scheduler (tcp://host:port)"
     )
-    p.add_argument(
-        "--only", metavar="RUN", help="run only this run of a campaign, alone (e.g. random_0042)"
-    )
+    p.add_argument("--only", metavar="RUN", help="run only this run of a campaign, alone (e.g. random_0042)")
     p.add_argument("--gui", action="store_true", help="open the PyBullet window (pybullet backend)")
     p.add_argument(
         "--video", metavar="FILE", help="also render an animation of the run (.gif, or .mp4 with ffmpeg)"
+    )
+    p.add_argument(
+        "--view",
+        choices=["side", "3d"],
+        default="side",
+        help="--video's view: 'side' (the two-mass model along the tilt direction, any backend) or '3d' "
+        "(the robot itself from PyBullet's software renderer, pybullet backend)",
     )
     p.set_defaults(func=cmd_run)
 

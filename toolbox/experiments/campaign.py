@@ -447,8 +447,41 @@ def run_campaign(
         if bar is not None:
             bar.close()
     summaries = [{"reused": False, **done[run.name]} for run, _ in runs if run.name in done]
-    write_campaign_report(summaries, spec, scenario_data, out_dir, source=path)
+    video_note = None
+    if spec.report == "robustness" and backend == "pybullet":
+        video_note = _render_worst(runs, resolved, summaries, backend, out_dir)
+    write_campaign_report(summaries, spec, scenario_data, out_dir, source=path, note=video_note)
     return summaries
+
+
+WORST_VIDEO = "worst.gif"
+
+
+def _render_worst(runs, resolved, summaries: list[dict[str, Any]], backend: str, out: Path) -> str:
+    """Re-run the worst run of a PyBullet robustness campaign (the largest tilt among those not
+    recovered, faults aside) with the plant's camera and write ``out/worst.gif`` (the robot itself, 3-D);
+    the simulation is deterministic, so it is the run of the campaign. Returns the report's note."""
+    from toolbox.experiments.runner import run_scenario
+    from toolbox.reports.animation import write_frames
+
+    bad = [s for s in summaries if not s.get("recovered") and not s.get("error")]
+    if not bad:
+        return "No run failed to recover: no worst-run animation."
+    worst = max(bad, key=lambda s: s.get("psi_max") or 0.0)
+    scenario = next(sc for (run, _), sc in zip(runs, resolved, strict=True) if run.name == worst["run"])
+    fps = 12.5
+    try:
+        result = run_scenario(scenario, backend=backend, mpcs=mpcs_for(scenario), camera_fps=fps)
+        write_frames(result.frames or [], out / WORST_VIDEO, fps)
+    except Exception as exc:  # noqa: BLE001 -- the report says so; the campaign's results stand
+        return f"The worst run ({worst['run']}) could not be animated: {type(exc).__name__}: {exc}"
+    same = result.summary.get("psi_max") == worst.get("psi_max")
+    return (
+        f"Worst run **{worst['run']}** (ψ_max {worst.get('psi_max', 0):.3f} rad) animated in 3-D from "
+        f"PyBullet's camera: `{WORST_VIDEO}`"
+        + ("" if same else " (the re-run differs from the campaign's run: the animation is indicative)")
+        + "."
+    )
 
 
 RUNNING_MARKER = ".running"
@@ -516,7 +549,12 @@ def _run_on_dask(address: str, payloads: list[dict[str, Any]]):
 
 
 def write_campaign_report(
-    summaries: list[dict[str, Any]], spec: CampaignSpec, scenario: dict, out: Path, source: Path | None = None
+    summaries: list[dict[str, Any]],
+    spec: CampaignSpec,
+    scenario: dict,
+    out: Path,
+    source: Path | None = None,
+    note: str | None = None,
 ) -> None:
     """``results.json``, ``report.md`` and ``report.png`` of a campaign."""
     from toolbox.reports.campaign_report import fig8_report, table_report
@@ -537,7 +575,7 @@ def write_campaign_report(
         from toolbox.reports.robustness_report import robustness_report
 
         md, figs = robustness_report(summaries + faults, scenario, source=str(source or "FILE"))
-        md += _reuse_note(summaries + faults)
+        md += ("\n" + note + "\n" if note else "") + _reuse_note(summaries + faults)
         for name, data in figs.items():
             atomic.write_bytes(out / name, data)
         atomic.write_text(out / "report.md", md)

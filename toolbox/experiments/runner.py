@@ -80,6 +80,8 @@ class RunResult:
     summary: dict[str, Any]
     log: dict[str, np.ndarray]
     fine_log: dict[str, np.ndarray] | None = None
+    frames: list[np.ndarray] | None = None
+    """Camera pictures of the robot (RGB, ``camera_fps`` a second) when asked and the plant has a camera."""
 
 
 def plant_robot(scenario: Scenario) -> Robot:
@@ -105,6 +107,7 @@ def run_scenario(
     plant_options: dict[str, Any] | None = None,
     mpcs: MpcSet | None = None,
     fine_substeps: int = 1,
+    camera_fps: float | None = None,
 ) -> RunResult:
     """Run ``scenario`` on ``backend`` (default: the scenario's); see the module docstring.
 
@@ -112,10 +115,14 @@ def run_scenario(
     config) skips building the MPCs, e.g. for many runs of one configuration. With ``fine_substeps``
     > 1 the plant is stepped that many times per control period (the command held) and its true state
     is also recorded at each sub-step (``RunResult.fine_log``: t, b, c, yaw, psi, psi_dot, tilt_axis,
-    fallen), for analyses that need the motion between control steps.
+    fallen), for analyses that need the motion between control steps. With ``camera_fps`` the plant's
+    ``camera_image()`` (the PyBullet plant's 3-D view) is taken that many times a second of simulated
+    time into ``RunResult.frames``; a plant without a camera is a ToolboxError before the run.
     """
     if fine_substeps < 1:
         raise ToolboxError(f"fine_substeps must be an integer >= 1, got {fine_substeps!r}")
+    if camera_fps is not None and not (math.isfinite(camera_fps) and 0.0 < camera_fps <= 100.0):
+        raise ToolboxError(f"camera_fps must be in (0, 100] frames/s, got {camera_fps!r}")
     spec = scenario.spec
     robot = Robot(scenario.robot_config)
     ctrl_cfg = scenario.controller_config
@@ -129,6 +136,11 @@ def run_scenario(
     dt = ctrl_cfg.resolve_period
     n = int(round(spec.duration / dt))
     plant = make_plant(backend, plant_robot(scenario), **options)
+    if camera_fps is not None and not callable(getattr(plant, "camera_image", None)):
+        plant.close()
+        raise ToolboxError(f"a 3-D view needs a plant with a camera (the pybullet backend), not {backend!r}")
+    frames: list[np.ndarray] | None = [] if camera_fps is not None else None
+    frame_every = max(1, int(round(1.0 / (camera_fps * dt)))) if camera_fps is not None else 0
     # plant.control_delay: the plant receives the command of ``delay`` periods earlier; until the
     # first one arrives it holds the initial base velocity (what a robot standing or driving does)
     delay = spec.plant.control_delay
@@ -156,6 +168,8 @@ def run_scenario(
         for k in range(n):
             t = k * dt
             t0 = clock()
+            if frames is not None and k % frame_every == 0:
+                frames.append(plant.camera_image())
             seen = plant.observe()
             if dropout > 0.0 and k > 0 and dropouts.random() < dropout:
                 seen = previous_seen  # the observation is lost: the controller gets the last one again
@@ -191,7 +205,7 @@ def run_scenario(
     impacts = [e for e in getattr(plant, "events", []) if getattr(e, "kind", "") == "touchdown"]
     summary = summarize(scenario, backend, arrays, controller, impacts, wall)
     summary["time_split_s"] = split
-    return RunResult(summary, arrays, None if fine is None else fine.a)
+    return RunResult(summary, arrays, None if fine is None else fine.a, frames)
 
 
 class _Log:

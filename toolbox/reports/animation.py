@@ -92,3 +92,38 @@ def render_video(
     plt.close(fig)
     tmp.replace(out)
     return out
+
+
+def write_frames(frames: list[np.ndarray], path: str | Path, fps: float) -> Path:
+    """Write camera pictures (RGB uint8 arrays of one size) as an animation: .gif (Pillow) or .mp4
+    (ffmpeg); written to a temporary name first, so that a failure leaves no partial file."""
+    out = Path(path)
+    suffix = out.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise ToolboxError(f"--video {out}: the file must end in .gif or .mp4")
+    if not frames:
+        raise ToolboxError(f"--video {out}: no frames were recorded")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp{out.suffix}")
+    if suffix == ".gif":
+        from PIL import Image
+
+        images = [Image.fromarray(f) for f in frames]
+        images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(round(1000 / fps)), loop=0)
+    else:
+        if shutil.which("ffmpeg") is None:
+            raise ToolboxError(
+                f"--video {out}: MP4 needs ffmpeg, which is not installed here; use a .gif name"
+            )
+        h, w = frames[0].shape[:2]
+        fig = plt.figure(figsize=(w / 100, h / 100), dpi=100)
+        ax = fig.add_axes((0, 0, 1, 1))
+        ax.axis("off")
+        image = ax.imshow(frames[0])
+        anim = animation.FuncAnimation(
+            fig, lambda k: (image.set_data(frames[k]), image)[1:], frames=len(frames)
+        )
+        anim.save(str(tmp), writer=animation.FFMpegWriter(fps=fps))
+        plt.close(fig)
+    tmp.replace(out)
+    return out

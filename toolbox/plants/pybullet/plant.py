@@ -517,6 +517,27 @@ class PybulletPlant(UpperBodyIk, PlantSensors, WheelTraction, PlantTruth):
     def t(self) -> float:
         return self._t
 
+    def camera_image(
+        self,
+        width: int = 320,
+        height: int = 240,
+        distance: float = 2.2,
+        yaw_deg: float = 50.0,
+        pitch_deg: float = -18.0,
+    ) -> np.ndarray:
+        """An RGB picture (``height × width × 3``, uint8) of the robot by PyBullet's software renderer
+        (TinyRenderer: headless, no GPU), the camera ``distance`` m from the base, looking at it from
+        azimuth ``yaw_deg`` and elevation ``pitch_deg`` (degrees, PyBullet's convention)."""
+        p, cid = self._p, self._cid
+        pos, _ = p.getBasePositionAndOrientation(self._body, physicsClientId=cid)
+        target = [pos[0], pos[1], 0.55]
+        view = p.computeViewMatrixFromYawPitchRoll(target, distance, yaw_deg, pitch_deg, 0.0, 2)
+        proj = p.computeProjectionMatrixFOV(50.0, width / height, 0.05, 20.0)
+        _, _, rgba, _, _ = p.getCameraImage(
+            width, height, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=cid
+        )
+        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+
     def close(self) -> None:
         """Disconnect from PyBullet (the plant is unusable afterwards)."""
         if getattr(self, "_cid", -1) >= 0:
