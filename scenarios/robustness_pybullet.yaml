@@ -1,10 +1,9 @@
 # Robustness of the paper's controller on the rigid-body robot: random pushes from every direction up to
 # about its recovery limit, with late commands and biased IMUs (the estimator's), standing or driving.
 # Replay one run alone: toolbox run scenarios/robustness_pybullet.yaml --only random_0042__mismatch.
-# The robot's bodies are the URDF's (no robot overrides on PyBullet; see scenarios/robustness.yaml for
-# mass and CoM mismatch on the reduced plant).
+# The mass and CoM-height overrides scale and lift every link of the upper body of the URDF's link table.
 name: robustness_pybullet
-description: Random pushes (all directions, 0.2 s, up to about the paper controller's limit) on PyBullet with 0-2 periods of delay, slopes up to 5° and IMU biases (gyro up to 0.02 rad/s, accelerometer up to 0.1 m/s²), standing or driving up to 0.5 m/s.
+description: Random pushes (all directions, 0.2 s, up to about the paper controller's limit) on PyBullet with upper-body mass ±20 %, CoM height ±2 cm, 0-2 periods of delay, slopes up to 5° and IMU biases (gyro up to 0.02 rad/s, accelerometer up to 0.1 m/s²), standing or driving up to 0.5 m/s.
 robot: ../configs/robots/pepper.yaml
 controller: ../configs/controllers/paper.yaml
 backend: pybullet
@@ -22,6 +21,8 @@ campaign:
       pushes.0.force: {polar: {magnitude: {uniform: [20.0, 90.0]}, angle_deg: {uniform: [0.0, 360.0]}}}
       pushes.0.height: {uniform: [0.6, 1.0]}
       initial.base_velocity: {polar: {magnitude: {uniform: [0.0, 0.5]}, angle_deg: {uniform: [0.0, 360.0]}, z: null}}
+      plant.robot_overrides.upper_body.mass: {uniform: [9.871, 14.807]}         # 12.339 kg ± 20 %
+      plant.robot_overrides.upper_body.com_height: {uniform: [0.7428, 0.7828]}  # 0.7628 m ± 2 cm
       plant.control_delay: {integer: [0, 2]}
       plant.slope.angle_deg: {uniform: [0.0, 5.0]}
       plant.slope.direction_deg: {uniform: [0.0, 360.0]}

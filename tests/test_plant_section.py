@@ -18,12 +18,12 @@ from .conftest import ROOT
 PUSH_HEIGHT = 0.9  # m
 
 
-def _scenario(plant=None, force=60.0, duration=1.0, push_duration=0.5, **extra):
+def _scenario(plant=None, force=60.0, duration=1.0, push_duration=0.5, backend="reduced", **extra):
     data = {
         "name": "plant",
         "robot": str(ROOT / "configs/robots/pepper.yaml"),
         "controller": str(ROOT / "configs/controllers/paper.yaml"),
-        "backend": "reduced",
+        "backend": backend,
         "duration": duration,
         "pushes": [
             {
@@ -145,10 +145,36 @@ def test_bad_plant_sections_are_one_line_errors(plant, needle):
     assert needle in str(err.value) and "\n" not in str(err.value)
 
 
-def test_robot_overrides_are_refused_by_the_pybullet_plant():
-    sc = _scenario({"robot_overrides": {"upper_body": {"mass": 13.0}}})
-    with pytest.raises(ConfigError, match="plant.robot_overrides: not available on the pybullet backend"):
-        run_scenario(sc, backend="pybullet")
+def test_pybullet_plant_takes_mass_and_com_overrides_and_refuses_the_rest():
+    """Overridden masses and CoM heights reach PyBullet's bodies: standing still, the wheels carry the
+    overridden weight (contact forces, not the config), and the two-mass split of the plant's link table
+    is the overridden one; other overrides are refused at load."""
+    pytest.importorskip("pybullet")
+    from toolbox.control.types import Command
+    from toolbox.experiments.runner import plant_robot, scenario_plant_options
+
+    model = _scenario().robot_config
+    overrides = {
+        "upper_body": {"mass": model.upper_body.mass * 1.2, "com_height": model.upper_body.com_height + 0.02}
+    }
+    sc = _scenario({"robot_overrides": overrides}, backend="pybullet")
+    plant = registry.make_plant(
+        "pybullet", plant_robot(sc), estimator=False, **scenario_plant_options(sc, "pybullet")
+    )
+    try:
+        plant.reset()
+        for _ in range(25):
+            plant.step(Command(), 0.02, [])
+        weight = sum(plant.wheel_normal_forces.values())
+        geometry = plant.geometry
+    finally:
+        plant.close()
+    mass = model.base.mass + 1.2 * model.upper_body.mass
+    assert weight == pytest.approx(mass * model.gravity, rel=2e-3)  # the link table's masses ≈ the config's
+    assert geometry.m_c == pytest.approx(1.2 * 12.3389, rel=1e-6)  # the table's upper body, scaled
+    assert geometry.h == pytest.approx(0.7627902 + 0.02, abs=1e-6)
+    with pytest.raises(ConfigError, match="the pybullet backend takes overrides of base and upper_body"):
+        _scenario({"robot_overrides": {"wheels": {"radius": 0.08}}}, backend="pybullet")
 
 
 def test_observation_dropouts_repeat_the_previous_observation_at_the_given_rate(monkeypatch):

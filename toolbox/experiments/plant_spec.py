@@ -16,10 +16,11 @@
         estimator: {imu_noise: {gyro_bias: [0.01, 0, 0]}}
 
 Each backend takes its own options; the section is validated whole at load (one line naming the field),
-whichever backend runs. ``robot_overrides`` change the reduced plant's two-mass model; the PyBullet
-plant's bodies come from the URDF and its link table, so it refuses ``robot_overrides`` (see
-:meth:`PlantSpec.options`). Its own module so that :mod:`toolbox.experiments.scenario` validates it
-without importing a simulator.
+whichever backend runs. ``robot_overrides`` change the reduced plant's two-mass model; on the PyBullet
+plant, whose bodies come from the URDF's link table, the masses and CoM heights of the two bodies may be
+overridden (every link of a body scaled and lifted, :func:`toolbox.model.kinematics.scaled_bodies`);
+other overrides are refused there (:meth:`PlantSpec.check_pybullet_overrides`). Its own module so that
+:mod:`toolbox.experiments.scenario` validates it without importing a simulator.
 """
 
 from __future__ import annotations
@@ -127,9 +128,19 @@ class PlantSpec(_Strict):
 
         Raises ConfigError if ``robot_overrides`` are asked of the PyBullet plant (its bodies are the
         URDF's: changing them there is not implemented)."""
-        if backend == "pybullet" and self.robot_overrides:
-            raise ConfigError(
-                "plant.robot_overrides: not available on the pybullet backend (its bodies come from the "
-                "URDF and link table, which these overrides do not change); use the reduced backend"
-            )
+        if backend == "pybullet":
+            self.check_pybullet_overrides()
         return self._backend_options(backend)
+
+    def check_pybullet_overrides(self) -> None:
+        """ConfigError if ``robot_overrides`` change what the PyBullet plant cannot: it scales and lifts
+        its two bodies (masses and CoM heights, :func:`toolbox.model.kinematics.scaled_bodies`), the rest
+        of its geometry is the URDF's."""
+        allowed = {"base": {"mass", "com_height"}, "upper_body": {"mass", "com_height"}}
+        for key, value in self.robot_overrides.items():
+            fields = set(value) if isinstance(value, dict) else {None}
+            if key not in allowed or not fields <= allowed[key]:
+                raise ConfigError(
+                    f"plant.robot_overrides.{key}: the pybullet backend takes overrides of base and "
+                    "upper_body mass and com_height only (the rest is the URDF's); use the reduced one"
+                )

@@ -97,7 +97,26 @@ def scenario_plant_options(
     options = scenario.spec.plant.options(backend) if backend in ("reduced", "pybullet") else {}
     if scenario.spec.plant.robot_overrides and backend not in ("reduced", "pybullet"):
         raise ConfigError(f"plant.robot_overrides: backend {backend!r} does not take them")
+    if backend == "pybullet" and scenario.plant_robot_config is not None:
+        options = {**options, **_body_scaling(scenario, options)}
     return {**options, **(extra or {})}
+
+
+def _body_scaling(scenario: Scenario, options: dict[str, Any]) -> dict[str, Any]:
+    """The PyBullet plant's config with the two bodies scaled and lifted as the plant's robot config
+    differs from the model's (masses as ratios, CoM heights as differences)."""
+    from toolbox.plants.pybullet.options import PybulletPlantConfig
+
+    model, plant = scenario.robot_config, scenario.plant_robot_config
+    config = options.get("config") or PybulletPlantConfig()
+    return {
+        "config": config.replaced(
+            base_mass_scale=plant.base.mass / model.base.mass,
+            base_com_shift=plant.base.com_height - model.base.com_height,
+            upper_body_mass_scale=plant.upper_body.mass / model.upper_body.mass,
+            upper_body_com_shift=plant.upper_body.com_height - model.upper_body.com_height,
+        )
+    }
 
 
 def run_scenario(

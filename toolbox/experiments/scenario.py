@@ -107,11 +107,11 @@ class ScenarioSpec(_Strict):
 
     @model_validator(mode="after")
     def _plant_fits_backend(self) -> ScenarioSpec:
-        if self.backend == "pybullet" and self.plant.robot_overrides:
-            raise ValueError(
-                "plant.robot_overrides: not available on the pybullet backend (its bodies come from the "
-                "URDF and link table); use backend: reduced"
-            )
+        if self.backend == "pybullet":
+            try:
+                self.plant.check_pybullet_overrides()
+            except ConfigError as exc:
+                raise ValueError(str(exc)) from None
         return self
 
     @model_validator(mode="after")

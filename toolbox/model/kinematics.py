@@ -364,3 +364,45 @@ class LumpedChain:
             dq[k] = step
             J[:, k] = (self.com(values + dq) - self.com(values - dq)) / (2 * step)
         return J
+
+
+def scaled_bodies(
+    table: LinkTable,
+    posture: Mapping[str, float] | str | None,
+    *,
+    base_mass_scale: float = 1.0,
+    base_com_shift: float = 0.0,
+    upper_body_mass_scale: float = 1.0,
+    upper_body_com_shift: float = 0.0,
+) -> LinkTable:
+    """A copy of ``table`` whose two bodies of the two-mass split (:func:`base_geometry`) are heavier or
+    lighter and higher or lower: every link of a body has its mass and inertia multiplied by the body's
+    scale and its CoM moved by the body's shift (m) along the vertical of the posture (the root
+    frame's z), so that the body's mass is scaled and its CoM height shifted exactly, its horizontal
+    position and the kinematics (joints, frames) unchanged. The identity (scales 1, shifts 0) returns
+    ``table`` itself."""
+    import dataclasses
+
+    if (base_mass_scale, base_com_shift, upper_body_mass_scale, upper_body_com_shift) == (1.0, 0.0, 1.0, 0.0):
+        return table
+    frames = forward_kinematics(table, _posture_values(table, posture))
+    base = set(table.base_links())
+    links = {}
+    for name, link in table.links.items():
+        scale, shift = (
+            (base_mass_scale, base_com_shift)
+            if name in base
+            else (upper_body_mass_scale, upper_body_com_shift)
+        )
+        up_in_link = frames[name][:3, :3].T @ np.array([0.0, 0.0, shift])
+        inertia = dataclasses.replace(
+            link.inertia,
+            **{f.name: getattr(link.inertia, f.name) * scale for f in dataclasses.fields(link.inertia)},
+        )
+        links[name] = dataclasses.replace(
+            link,
+            mass=link.mass * scale,
+            com_xyz=tuple(float(v) for v in np.asarray(link.com_xyz, float) + up_in_link),
+            inertia=inertia,
+        )
+    return dataclasses.replace(table, links=links, _parent_joint={})

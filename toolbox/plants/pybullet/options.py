@@ -59,6 +59,12 @@ class PybulletPlantConfig(StrictOptions):
         settle_time: time the robot stands still (wheels holding) at reset before t = 0, s, ≥ 0.
         estimator_period: period at which an estimator given to the plant is updated, s (≥ timestep).
         links_path: the link table YAML (default: the shipped ``configs/robots/pepper_links.yaml``).
+        base_mass_scale, base_com_shift, upper_body_mass_scale, upper_body_com_shift: the robot's two
+            bodies (the two-mass split of the link table) heavier or lighter (factor on every link's mass
+            and inertia, in (0, 10]) and higher or lower (m, every link's CoM moved vertically in the
+            posture; ±0.1 m for the base, ±0.2 m for the upper body):
+            :func:`toolbox.model.kinematics.scaled_bodies`. A scenario's ``plant.robot_overrides`` of
+            the masses and CoM heights become these.
         slope_angle: angle α of the ground plane to the horizontal, rad, in [0, 20°]: the world frame
             is the slope's (the ground plane z = 0, gravity g (sin α cos β, sin α sin β, −cos α)),
             which is a tilted plane seen from the slope; the IMU measures the true specific force.
@@ -92,6 +98,10 @@ class PybulletPlantConfig(StrictOptions):
     settle_time: FiniteFloat = Field(default=0.05, ge=0.0)
     estimator_period: FiniteFloat = 0.01
     links_path: StrictStr | None = Field(default=None, min_length=1)
+    base_mass_scale: FiniteFloat = Field(default=1.0, gt=0.0, le=10.0)
+    base_com_shift: FiniteFloat = Field(default=0.0, ge=-0.1, le=0.1)
+    upper_body_mass_scale: FiniteFloat = Field(default=1.0, gt=0.0, le=10.0)
+    upper_body_com_shift: FiniteFloat = Field(default=0.0, ge=-0.2, le=0.2)
     slope_angle: FiniteFloat = Field(default=0.0, ge=0.0, le=math.radians(20.0))
     slope_direction: FiniteFloat = Field(default=0.0, ge=-2 * math.pi, le=2 * math.pi)
 

@@ -106,6 +106,7 @@ from toolbox.model.kinematics import (
     make_transform,
     mass_center,
     point_in_frame,
+    scaled_bodies,
 )
 from toolbox.model.robot import Robot
 from toolbox.plants.base import Command, PlantState, Push
@@ -170,8 +171,16 @@ class PybulletPlant(UpperBodyIk, PlantSensors, WheelTraction, PlantTruth):
             )
         self.estimator = estimator
         self._p = pybullet
-        self.table: LinkTable = load_link_table(cfg.links_path or DEFAULT_LINKS_PATH)
-        posture = self.table.posture(cfg.posture)
+        table = load_link_table(cfg.links_path or DEFAULT_LINKS_PATH)
+        posture = table.posture(cfg.posture)
+        self.table: LinkTable = scaled_bodies(
+            table,
+            posture,
+            base_mass_scale=cfg.base_mass_scale,
+            base_com_shift=cfg.base_com_shift,
+            upper_body_mass_scale=cfg.upper_body_mass_scale,
+            upper_body_com_shift=cfg.upper_body_com_shift,
+        )
         self.posture = posture
         self.geometry = base_geometry(self.table, posture)
         names = set(self.table.mobile_base.wheel_joints)
