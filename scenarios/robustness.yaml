@@ -6,10 +6,9 @@
 #   Reduced plant (500 draws × 2 = 1000 runs):  toolbox run scenarios/robustness.yaml
 #   PyBullet: scenarios/robustness_pybullet.yaml (200 draws; no robot overrides: the PyBullet plant's
 #   bodies are the URDF's)
-# Not sampled here: wheel positions (a robot config's edge distances d must match its wheels, so they
-# cannot be drawn independently).
+# Wheel positions move by up to ±1 cm per coordinate; the plant's edge distances d follow from them.
 name: robustness
-description: Random pushes (all directions, 0.2 s, up to about the paper controller's limit) on a mismatched reduced plant (upper-body mass ±20 %, CoM height ±2 cm, 0-2 periods of delay, slopes up to 5°), standing or driving up to 0.5 m/s.
+description: Random pushes (all directions, 0.2 s, up to about the paper controller's limit) on a mismatched reduced plant (upper-body mass ±20 %, CoM height ±2 cm, wheel positions ±1 cm, 0-2 periods of delay, slopes up to 5°), standing or driving up to 0.5 m/s.
 robot: ../configs/robots/pepper.yaml
 controller: ../configs/controllers/paper.yaml
 backend: reduced
@@ -29,6 +28,9 @@ campaign:
       initial.base_velocity: {polar: {magnitude: {uniform: [0.0, 0.5]}, angle_deg: {uniform: [0.0, 360.0]}, z: null}}
       plant.robot_overrides.upper_body.mass: {uniform: [9.871, 14.807]}         # 12.339 kg ± 20 %
       plant.robot_overrides.upper_body.com_height: {uniform: [0.7428, 0.7828]}  # 0.7628 m ± 2 cm
+      plant.robot_overrides.wheels.positions.front_left: {vector: [{uniform: [0.0775, 0.0975]}, {uniform: [0.145, 0.165]}]}
+      plant.robot_overrides.wheels.positions.front_right: {vector: [{uniform: [0.0775, 0.0975]}, {uniform: [-0.165, -0.145]}]}
+      plant.robot_overrides.wheels.positions.back: {vector: [{uniform: [-0.1825, -0.1625]}, {uniform: [-0.01, 0.01]}]}
       plant.control_delay: {integer: [0, 2]}
       plant.slope.angle_deg: {uniform: [0.0, 5.0]}
       plant.slope.direction_deg: {uniform: [0.0, 360.0]}

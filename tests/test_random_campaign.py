@@ -139,3 +139,45 @@ def test_random_runs_carry_their_values_and_replay_alone(tmp_path):
     assert alone["psi_max"] == one["psi_max"] and alone["states"] == one["states"]
     bad = subprocess.run([*env_cmd, "--only", "random_001"], capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 2 and "did you mean random_0001" in bad.stderr
+
+
+def test_vector_draws_each_component_from_its_own_law():
+    v = np.array(_draws({"x": {"vector": [{"uniform": [0.0, 1.0]}, {"choice": [5, 6]}]}}, n=500))
+    assert v.shape == (500, 2) and v[:, 0].min() >= 0 and v[:, 0].max() <= 1
+    assert set(np.unique(v[:, 1])) == {5.0, 6.0}
+    with pytest.raises(ConfigError, match="vector.1: must be one of"):
+        load_campaign_spec(
+            {
+                "random": {
+                    "runs": 1,
+                    "seed": 0,
+                    "sample": {"x": {"vector": [{"uniform": [0, 1]}, {"polar": {}}]}},
+                }
+            },
+            "f",
+        )
+
+
+def test_overridden_wheel_positions_move_the_plants_edges():
+    """Wheels moved for the plant move its edges: each edge's d is the distance of the line through its
+    two wheels to the origin (computed here independently), the controller's model keeps its own."""
+    from toolbox.experiments.scenario import parse_scenario
+
+    moved = {"front_left": [0.0975, 0.155], "front_right": [0.0875, -0.155], "back": [-0.1725, 0.0]}
+    data = {
+        "name": "w",
+        "robot": str(ROOT / "configs/robots/pepper.yaml"),
+        "controller": str(ROOT / "configs/controllers/paper.yaml"),
+        "duration": 1.0,
+        "plant": {"robot_overrides": {"wheels": {"positions": moved}}},
+    }
+    sc = parse_scenario(data, ROOT / "scenarios" / "w.yaml")
+
+    def distance(a, b):
+        (x1, y1), (x2, y2) = moved[a], moved[b]
+        return abs(x1 * y2 - x2 * y1) / math.hypot(x2 - x1, y2 - y1)
+
+    axes = sc.simulated_robot_config.tilt_axes
+    assert axes["front"].d == pytest.approx(distance("front_left", "front_right"), abs=1e-6)
+    assert axes["left"].d == pytest.approx(distance("back", "front_left"), abs=1e-6)
+    assert sc.robot_config.tilt_axes["front"].d == 0.0875

@@ -16,7 +16,8 @@ Distributions: ``uniform: [low, high]``; ``normal: {mean, std, low, high}`` (tru
 by the inverse CDF, so it never loops); ``integer: [low, high]`` (both ends included); ``choice: [v, …]``
 (any values, lists included, equally likely); ``polar: {magnitude: D, angle_deg: D, z: 0}`` (a vector
 ``[m cos θ, m sin θ, z]``: a push force by magnitude and direction in the world frame, θ from +x toward +y;
-``z: null`` gives the planar ``[m cos θ, m sin θ]``, e.g. an initial base velocity).
+``z: null`` gives the planar ``[m cos θ, m sin θ]``, e.g. an initial base velocity); ``vector: [D, …]``
+(a list of independent scalar draws, e.g. a wheel position ``[x, y]``).
 
 **Reproducibility.** Run ``i``'s value at path ``p`` is drawn from its own generator seeded by
 ``(seed, i, crc32(p))`` (NumPy's ``SeedSequence``): it depends only on the seed, the run's index and the
@@ -157,19 +158,35 @@ class Polar(_Strict):
         return planar if p.z is None else [*planar, float(p.z)]
 
 
+class Vector(_Strict):
+    """``{vector: [D, D, …]}``: a list of independent scalar draws (e.g. a wheel position ``[x, y]``)."""
+
+    vector: list[dict[str, Any]] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _laws(self) -> Vector:
+        for i, law in enumerate(self.vector):
+            parse_distribution(law, f"vector.{i}", scalar=True)
+        return self
+
+    def draw(self, rng: np.random.Generator) -> list[Any]:
+        return [parse_distribution(law, "vector", scalar=True).draw(rng) for law in self.vector]
+
+
 DISTRIBUTIONS: dict[str, type[_Strict]] = {
     "uniform": Uniform,
     "normal": Normal,
     "integer": Integer,
     "choice": Choice,
     "polar": Polar,
+    "vector": Vector,
 }
 """The distributions by the key that names them."""
 
 
 def parse_distribution(data: Any, where: str, scalar: bool = False):
     """``data`` (``{name: parameters}``) as its distribution; ValueError naming ``where`` if wrong."""
-    allowed = [k for k in DISTRIBUTIONS if not (scalar and k == "polar")]
+    allowed = [k for k in DISTRIBUTIONS if not (scalar and k in ("polar", "vector"))]
     if not isinstance(data, dict) or len(data) != 1 or next(iter(data)) not in allowed:
         raise ValueError(f"{where}: must be one of {{{', '.join(k + ': …' for k in allowed)}}}, got {data!r}")
     name = next(iter(data))

@@ -35,6 +35,7 @@ from toolbox.model.config import (
     ControllerConfig,
     RobotConfig,
     _format_validation_error,
+    edge_distances_from_wheels,
     load_robot,
     parse_controller,
     parse_robot,
@@ -175,6 +176,8 @@ def parse_scenario(data: dict[str, Any], path: Path) -> Scenario:
     plant_robot = None
     if spec.plant.robot_overrides:
         plant_data = deep_merge(read_yaml(robot_path), spec.plant.robot_overrides)
+        if "wheels" in spec.plant.robot_overrides and "tilt_axes" not in spec.plant.robot_overrides:
+            plant_data = edge_distances_from_wheels(plant_data)  # moved wheels move the edges
         plant_robot = parse_robot(plant_data, f"{robot_path} with plant.robot_overrides of {source}")
     return Scenario(spec, path, robot_config, controller_config, data, plant_robot)
 

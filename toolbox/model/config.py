@@ -554,6 +554,23 @@ def validate_strict(model: type[BaseModel], data: Any) -> Any:
     return model.model_validate_json(text, strict=True)
 
 
+def edge_distances_from_wheels(data: dict[str, Any]) -> dict[str, Any]:
+    """A copy of robot config ``data`` whose tilt axes' ``d`` are derived from its wheel positions
+    (the distance of each edge's line to the origin), e.g. after wheel positions were overridden.
+    Data that does not have the expected shape is returned unchanged (validation reports it)."""
+    import copy
+
+    out = copy.deepcopy(data)
+    try:
+        pos = out["wheels"]["positions"]
+        for axis in out["tilt_axes"].values():
+            (x1, y1), (x2, y2) = (pos[w] for w in axis["wheels"])
+            axis["d"] = round(abs(x1 * y2 - x2 * y1) / math.hypot(x2 - x1, y2 - y1), 6)
+    except (KeyError, TypeError, ValueError, ZeroDivisionError):
+        return data
+    return out
+
+
 def parse_robot(data: dict[str, Any], source: str = "robot config") -> RobotConfig:
     """Validate a robot config given as a dict (strict types, see :func:`validate_strict`)."""
     try:
