@@ -394,6 +394,56 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_robot_import(args: argparse.Namespace) -> int:
+    import yaml
+
+    from toolbox import atomic
+    from toolbox.model.config import parse_robot
+    from toolbox.model.urdf_import import import_urdf
+
+    wheels = [w for w in args.wheels.split(",") if w]
+    names = [n for n in args.wheel_names.split(",") if n] if args.wheel_names else list(wheels)
+    if len(names) != len(wheels) or len(set(names)) != len(names):
+        raise ToolboxError(f"--wheel-names: give {len(wheels)} distinct names, one per --wheels link")
+    posture = {}
+    for item in (args.posture or "").split(","):
+        if not item:
+            continue
+        joint, sep, value = item.partition("=")
+        try:
+            number = float(value) if sep and joint.strip() else math.nan
+        except ValueError:
+            number = math.nan
+        if not math.isfinite(number):
+            raise ToolboxError(f"--posture {item!r}: expected JOINT=VALUE with a finite value (rad or m)")
+        posture[joint.strip()] = number
+    out = Path(args.out)
+    _check_writable(out)
+    table, robot = import_urdf(args.urdf, args.base, wheels, posture, args.wheel_radius)
+    rename = dict(zip(wheels, names, strict=True))
+    table["mobile_base"]["wheels"] = {rename[w]: j for w, j in table["mobile_base"]["wheels"].items()}
+    robot["wheels"]["positions"] = {rename[w]: p for w, p in robot["wheels"]["positions"].items()}
+    for axis in robot["tilt_axes"].values():
+        axis["wheels"] = [rename[w] for w in axis["wheels"]]
+    name = robot["name"]
+    parse_robot(robot, f"{name}.yaml (imported)")  # the checks every robot config gets
+    links_path, robot_path = out / f"{name}_links.yaml", out / f"{name}.yaml"
+    header = (
+        f"# {name}: imported from {Path(args.urdf).name} (base {args.base}, wheels {', '.join(wheels)}).\n"
+        "# The two-mass split is the forward kinematics of the link table in its 'Import' posture; the\n"
+        "# limits are defaults (Pepper's): set the robot's own.\n"
+    )
+    atomic.write_text(links_path, yaml.safe_dump(table, sort_keys=False))
+    atomic.write_text(robot_path, header + yaml.safe_dump(robot, sort_keys=False))
+    print(
+        f"{name}: m_b {robot['base']['mass']:.3f} kg at l {robot['base']['com_height']:.4f} m, "
+        f"m_c {robot['upper_body']['mass']:.3f} kg at h {robot['upper_body']['com_height']:.4f} m; edges "
+        + ", ".join(f"{k} d {v['d']:.4f} m" for k, v in robot["tilt_axes"].items())
+    )
+    print(f"  wrote {links_path}, {robot_path}")
+    return 0
+
+
 def cmd_viability(args: argparse.Namespace) -> int:
     import math
 
@@ -592,6 +642,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, help="with --verify: parallel compile jobs (default: CPU count)")
     p.add_argument("--no-example", action="store_true", help="do not record the example data (~3 s)")
     p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("robot", help="robot descriptions: 'toolbox robot import URDF ...'")
+    robot_sub = p.add_subparsers(dest="robot_command", required=True)
+    p = robot_sub.add_parser("import", help="a link table and a robot config from a URDF")
+    p.add_argument("urdf", help="the URDF file")
+    p.add_argument("--base", required=True, help="the link of the wheeled base (the floating base)")
+    p.add_argument("--wheels", required=True, help="the three wheel links, comma-separated")
+    p.add_argument("--wheel-names", help="names of the wheels in the configs (default: the link names)")
+    p.add_argument("--posture", help="JOINT=VALUE,... standing posture (rad or m; other joints 0)")
+    p.add_argument("--wheel-radius", type=float, help="m (default: the wheel links' sphere or cylinder)")
+    p.add_argument("--out", required=True, help="output folder (<name>_links.yaml and <name>.yaml)")
+    p.set_defaults(func=cmd_robot_import)
 
     p = sub.add_parser("viability", help="largest recoverable tilt rate (optimal control on the exact model)")
     p.add_argument("--robot", required=True, help="robot config (YAML), e.g. configs/robots/pepper.yaml")
