@@ -17,6 +17,7 @@ origin at the ground projection of the mobile-base CoM ``b``.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import re
@@ -522,6 +523,9 @@ def read_yaml(path: str | Path, what: str = "config file") -> dict[str, Any]:
         ) from None
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read the {what} ({exc.strerror})") from None
+    cached = _PARSED.get(text)
+    if cached is not None:  # the same bytes as a file read before: a copy of what they gave
+        return copy.deepcopy(cached)
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 (a SafeLoader subclass)
     except RecursionError:
@@ -537,7 +541,17 @@ def read_yaml(path: str | Path, what: str = "config file") -> dict[str, Any]:
     problem = _alias_problem(data)
     if problem is not None:
         raise ConfigError(f"{p}: {problem}")
+    if len(_PARSED) >= _PARSED_KEPT:
+        _PARSED.pop(next(iter(_PARSED)))
+    _PARSED[text] = copy.deepcopy(data)
     return data
+
+
+_PARSED: dict[str, dict[str, Any]] = {}
+"""Valid YAML mappings by the text they were parsed from: a campaign of a thousand runs reads the same
+robot and controller files a thousand times, and parsing is ~50 ms a file. Keyed by content, so an edited
+file is parsed again."""
+_PARSED_KEPT = 64
 
 
 def validate_strict(model: type[BaseModel], data: Any) -> Any:
