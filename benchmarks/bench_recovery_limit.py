@@ -47,6 +47,7 @@ CASES = {
     "behind_0.2": ("behind", 0.2),
     "behind_0.5": ("behind", 0.5),
     "side_0.05": ("side", 0.05),
+    "side_0.2": ("side", 0.2),
     "diagonal_0.05": ("diagonal", 0.05),
 }
 START, HEIGHT = 0.2, 0.9
