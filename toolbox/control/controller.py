@@ -22,6 +22,9 @@ Mode specifics:
   sample (t + T) at once, held over the period, instead of integrating the first jerk;
 * 'fallen': no MPC; the base is stopped at the acceleration limit and the upper body held.
 
+With ``command.upper_body_source: reference`` the MPCs start from the measured base and the reference's
+upper-body offset c̄ − b̄ (position and velocity) instead of the measured upper body.
+
 With ``command.base_velocity_time_constant`` τ > 0 the base velocity command of the MPC modes is not the
 reference's velocity but the command that makes a first-order velocity loop of time constant τ reach
 it at the end of the period from the measured velocity (:func:`toolbox.control.lag.lag_command`); the
@@ -207,11 +210,15 @@ class Controller:
     # ----------------------------------------------------------------------------------------------
 
     def _mpc_state(self, measured: PlantState) -> MpcState:
-        """Measured positions and velocities, the reference's accelerations."""
+        """Measured positions and velocities, the reference's accelerations (with
+        ``command.upper_body_source: reference`` the upper body at the reference's offset from the
+        measured base)."""
         b = np.array(measured.b, float)
         c = np.array(measured.c, float)
         b[:, 2] = self._b.x[:, 2]
         c[:, 2] = self._c.x[:, 2]
+        if self.config.command.upper_body_source == "reference":  # the commanded offset c - b
+            c[:, :2] = b[:, :2] + (self._c.x[:, :2] - self._b.x[:, :2])
         psi = [measured.psi, measured.psi_dot, measured.psi_ddot] if measured.tilt_axis else [0.0, 0.0, 0.0]
         return MpcState(b=b, c=c, psi=psi, yaw=measured.yaw, yaw_rate=measured.yaw_rate)
 

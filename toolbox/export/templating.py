@@ -254,6 +254,7 @@ def write_templates(
         lag_tau=c_double(ctrl.command.base_velocity_time_constant),
         lag_bisection_steps=LAG_BISECTION_STEPS,
         tilt_first_sample=int(ctrl.command.tilt_acceleration == "first_sample"),
+        upper_body_reference=int(ctrl.command.upper_body_source == "reference"),
         feasibility_check=c_double(ctrl.solver.feasibility_check),
         N_PARAM=N_PARAMETERS,
         param_defines="\n".join(offsets),

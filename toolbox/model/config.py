@@ -410,6 +410,16 @@ class CommandSection(_Strict):
         "sample at once and holds it over the period (the wheels' velocity loop can step the base "
         "acceleration; the plan's jerk pieces of length T cannot). No-tilt and landing are unchanged.",
     )
+    upper_body_source: Literal["measured", "reference"] = Field(
+        default="measured",
+        description="The upper-body state the MPCs start from. 'measured' (default, the paper's "
+        "controller): the measured c̄ (position, velocity). 'reference': the measured base plus the "
+        "controller's own reference offset c̄ − b̄ (position and velocity, world frame), i.e. where the "
+        "upper body was commanded relative to the base. A compliant joint loop then no longer makes the "
+        "hard QPs infeasible: on PyBullet a side push bends the hips (HipRoll, 10 N·m) and the measured "
+        "offset leaves the ±0.06 m reach box at 0.3 m/s, which made nearly every landing QP 'soft'. On a "
+        "plant whose upper body follows its command both are about the same.",
+    )
 
 
 class ControllerConfig(_Strict):

@@ -1,0 +1,49 @@
+# The recovery controller for the PyBullet robot: recovery.yaml with the command matched to PyBullet's
+# actuators (README "Recovery on PyBullet"): no first-order lag inversion (the wheels' PI loop integrates
+# what a period missed) and the MPCs starting from the commanded upper-body offset (the hips are
+# compliant: a side push bends them out of the reach box, which made the hard landing QPs infeasible).
+horizon: 20                   # N samples: 1.6 s horizon as the paper's, sampled finer
+sampling_period: 0.08         # T, s: the base reaches the planned acceleration 20 % sooner than at 0.1 s
+resolve_period: 0.02          # s: the robot's motion loop runs at 50 Hz [WG]
+no_tilt:                      # reference [1]; [WG] late-2013 weights
+  weights:
+    base_velocity: 100.0
+    base_position: 0.0
+    cop_centring: 10.0
+    upper_body_centring: 100.0
+    jerk: 1.0e-5
+tilt:                         # objective (22)-(24): w1, w2, w3 (not published in the paper)
+  weights:                    # w1 = 100 (mpc-walkgen's 10 held the robot tilted for > 1.5 s, driving 5 m
+    tilt_angle: 100.0         # at the speed limit in the Fig. 8 medium rows; 100 lands in 0.4-0.7 s)
+    tilt_rate: 10.0
+    jerk: 1.0e-3
+  upper_body_reach_toward_tilt: 0.0  # m: as paper.yaml (0.01 keeps the hard tilt QP feasible on 98.6 %
+                                     # of random falling states instead of 94.4 %, ratio 0.894 not 0.905)
+landing:                      # section V-A: tracking weights at zero
+  weights:
+    cop_centring: 10.0
+    upper_body_centring: 100.0
+    jerk: 1.0e-5
+supervisor:                   # Fig. 4
+  enabled: true
+  psi_dot_direct: 1.5         # psi_dot_l, rad/s: not published, assumed
+  psi_dot_impact_limit: 0.8   # psi_dot_lim, rad/s [P section VII]
+  tilt_detection_angle: 0.01  # rad
+  tilt_detection_rate: 0.15   # rad/s
+  landed_angle: 0.005         # rad
+  settle_time: 0.1            # s on three wheels before leaving landing
+  fallen_angle: 0.45          # rad: beyond any recoverable tilt of Pepper (paper max 0.32)
+  external_force_margin: 2.0 # rad/s^2: no landing decision while psi_ddot shows a push
+  impact_estimator: exact_rotation  # energy of the exact rotation (3); "paper" = (28)-(31)
+command:                      # PyBullet's wheel loop is a PI on a slew-limited set-point, not a first-order lag
+  base_velocity_time_constant: 0.0   # s: no lag inversion (it realises 0.88 of the plan there, 0.84 without)
+  tilt_acceleration: first_sample    # the tilt plan's acceleration at t + T applied at once
+  upper_body_source: reference       # the MPCs start from the commanded offset c - b, not the measured one
+solver:
+  backend: daqp               # daqp | clarabel | qpoases
+  primal_tolerance: 1.0e-9
+  dual_tolerance: 1.0e-12
+  max_iterations: 1000
+  feasibility_check: 1.0e-6
+  soft_constraint_weight: 1.0e6
+  max_condition_number: 1.0e9
