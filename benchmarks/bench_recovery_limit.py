@@ -22,6 +22,10 @@ end). Runs last ``--duration`` s (default 4).
     python benchmarks/bench_recovery_limit.py                       # reduced plant, 0.05 s from behind
     python benchmarks/bench_recovery_limit.py --cases all           # + 0.2/0.5 s, side, diagonal
     python benchmarks/bench_recovery_limit.py --backend pybullet    # the behind case on PyBullet
+    python benchmarks/bench_recovery_limit.py --backend pybullet --cases side_0.05 --grid 240 280 320
+
+``--grid`` runs a list of forces once each instead of the bisection (on PyBullet the outcome is not
+monotonic in the force: a bisection finds one boundary among several).
 """
 
 from __future__ import annotations
@@ -67,11 +71,32 @@ def scenario_data(controller: Path, direction: str, duration: float, force: floa
     }
 
 
+def run_summary(
+    controller: Path, direction: str, duration: float, force: float, backend: str, run_time: float
+):
+    """The run summary of one trial."""
+    sc = parse_scenario(scenario_data(controller, direction, duration, force, run_time), ROOT / "scenarios")
+    return run_scenario(sc, backend=backend, mpcs=mpcs_for(sc)).summary
+
+
 def trial(controller: Path, direction: str, duration: float, force: float, backend: str, run_time: float):
     """(recovered, psi_dot_d, psi_dot_impact) of one run."""
-    sc = parse_scenario(scenario_data(controller, direction, duration, force, run_time), ROOT / "scenarios")
-    s = run_scenario(sc, backend=backend, mpcs=mpcs_for(sc)).summary
+    s = run_summary(controller, direction, duration, force, backend, run_time)
     return bool(s["recovered"]), float(s["psi_dot_d"]), s["psi_dot_impact"]
+
+
+def grid(
+    controller: Path, direction: str, duration: float, forces: list[float], backend: str, run_time: float
+):
+    """Each force of ``forces`` once: 'R' recovered, 'F' fell, 'n' neither (not recovered), and the
+    largest touchdown rate |ψ̇_i| of the recovered runs (rad/s, nan if none)."""
+    marks, worst = [], math.nan
+    for f in forces:
+        s = run_summary(controller, direction, duration, f, backend, run_time)
+        marks.append("R" if s["recovered"] else ("F" if s["fell"] else "n"))
+        if s["recovered"] and s["psi_dot_impact"] is not None:
+            worst = abs(s["psi_dot_impact"]) if math.isnan(worst) else max(worst, abs(s["psi_dot_impact"]))
+    return marks, worst
 
 
 def open_loop_psi_dot(direction: str, duration: float, force: float, backend: str) -> float:
@@ -151,6 +176,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--low", type=float, default=150.0, help="first recovered guess, N")
     ap.add_argument("--high", type=float, default=600.0, help="first fallen guess, N")
     ap.add_argument("--duration", type=float, default=4.0, help="simulated time of each run, s")
+    ap.add_argument(
+        "--grid",
+        nargs="+",
+        type=float,
+        default=None,
+        help="instead of the bisection, run each of these forces (N) once per case and controller and "
+        "print R (recovered), F (fell) or n (neither): the outcome need not be monotonic in the force",
+    )
     args = ap.parse_args(argv)
     cases = sorted(CASES) if args.cases == ["all"] else args.cases
     for c in cases:
@@ -162,6 +195,19 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"viability limit: {VIABLE_BEHIND_005} rad/s for behind_0.05 (offline OCP constant)"
     )
+    if args.grid is not None:
+        print(f"force grid [N]: {' '.join(f'{f:g}' for f in args.grid)}")
+        for case in cases:
+            direction, duration = CASES[case]
+            for ctrl in args.controllers:
+                marks, worst = grid(ctrl, direction, duration, args.grid, args.backend, args.duration)
+                best = max((f for f, m in zip(args.grid, marks, strict=True) if m == "R"), default=math.nan)
+                print(
+                    f"{case:<14} {ctrl.stem:<18} {' '.join(marks)}  largest recovered {best:g} N, "
+                    f"max |psi_dot_i| {worst:.2f} rad/s",
+                    flush=True,
+                )
+        return 0
     header = (
         f"{'case':<14} {'controller':<14} {'F_rec [N]':>9} {'psi_dot_d':>9} {'ratio':>6} "
         f"{'impact':>7} {'F_fail [N]':>10} {'psi_d_ol':>8} {'trials':>6} {'wall [s]':>8}"

@@ -91,3 +91,75 @@ def test_open_loop_yardstick_survives_weak_falls_strong_and_later_is_worse(robot
     # the same push, the base reacting 40 ms later: a larger tilt (or a fall)
     ok_late, psi_late = bound.trial(robot, "behind", 0.05, 300.0, 0.04, 2.5)
     assert psi_late > psi_weak or not ok_late
+
+
+# --- command.upper_body_source ---------------------------------------------------------------------
+
+# The state the landing MPC started from 80 ms into a 280 N, 0.05 s side push on PyBullet (true state,
+# paper.yaml): the push had bent the hips, the upper body was 0.3 m/s faster than the base sideways.
+PUSHED_B = np.array([[0.004, 0.133, -0.487], [0.006, 0.18, -0.552]])
+PUSHED_C = np.array([[-0.002, 0.176, -0.335], [0.015, 0.477, -0.911]])
+PUSHED_PSI, PUSHED_YAW = [0.025, 0.674, -3.483], 0.0135
+
+
+def test_landing_qp_is_infeasible_from_the_pushed_upper_body_and_feasible_from_the_commanded_one(
+    robot, controller
+):
+    from toolbox.mpc.solve_mpc import build_mpc
+    from toolbox.mpc.state import MpcState
+
+    mpc = build_mpc(robot, controller, "landing", "left")
+    measured = mpc.solve(MpcState(b=PUSHED_B, c=PUSHED_C, psi=PUSHED_PSI, yaw=PUSHED_YAW))
+    # the upper body at the offset it was commanded to (here: where it stood before the push)
+    commanded_c = PUSHED_B.copy()
+    commanded_c[:, 0] += [-0.010, 0.0]
+    mpc.reset()
+    reference = mpc.solve(MpcState(b=PUSHED_B, c=commanded_c, psi=PUSHED_PSI, yaw=PUSHED_YAW))
+    # c - b moves apart at 0.3 m/s along the edge, where the landing keeps the accelerations at zero: the
+    # reach box cannot hold over the horizon, whatever the jerks
+    assert measured.fallback != "none" and measured.violation > 0.05
+    assert reference.fallback == "none" and reference.violation < 1e-6
+
+
+def test_mpc_state_takes_the_reference_offset_with_upper_body_source_reference(robot, controller):
+    from toolbox.control.controller import Controller
+    from toolbox.plants.base import PlantState
+
+    cfg = controller.model_copy(
+        update={"command": controller.command.model_copy(update={"upper_body_source": "reference"})}
+    )
+    ctl = Controller(robot, cfg, mpcs={})
+    ctl._b.x = np.array([[0.5, 0.2, 1.0], [0.1, -0.3, 0.5]])
+    ctl._c.x = np.array([[0.45, 0.25, 0.0], [0.12, -0.2, 0.0]])
+    measured = PlantState(0.0, PUSHED_B, PUSHED_C, 0.0, 0.0, None, 0.0, 0.0, 0.0)
+    s = ctl._mpc_state(measured)
+    np.testing.assert_allclose(s.b[:, :2], PUSHED_B[:, :2])  # the base stays measured
+    np.testing.assert_allclose(s.c[:, :2], PUSHED_B[:, :2] + (ctl._c.x - ctl._b.x)[:, :2], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(s.c[:, 2], ctl._c.x[:, 2])  # accelerations: the reference's, as before
+    plain = Controller(robot, controller, mpcs={})
+    plain._b.x, plain._c.x = ctl._b.x.copy(), ctl._c.x.copy()
+    np.testing.assert_allclose(plain._mpc_state(measured).c[:, :2], PUSHED_C[:, :2])  # default: measured
+
+
+@pytest.mark.slow
+def test_side_push_on_pybullet_recovered_with_the_commanded_upper_body_only(robot):
+    """300 N for 0.05 s from the side at 0.9 m: paper.yaml falls or does not recover on PyBullet,
+    recovery_pybullet.yaml recovers, touching down within ψ̇_lim + 0.05 (about 1 min on a loaded machine)."""
+    pytest.importorskip("pybullet")
+    from toolbox.experiments.runner import run_scenario
+    from toolbox.experiments.scenario import mpcs_for, parse_scenario
+
+    def run(controller: str) -> dict:
+        data = {
+            "name": "side_300",
+            "robot": str(ROOT / "configs/robots/pepper.yaml"),
+            "controller": str(ROOT / "configs/controllers" / controller),
+            "duration": 4.0,
+            "pushes": [{"force": [0.0, 300.0, 0.0], "height": 0.9, "start": 0.2, "duration": 0.05}],
+        }
+        sc = parse_scenario(data, ROOT / "scenarios")
+        return run_scenario(sc, backend="pybullet", mpcs=mpcs_for(sc)).summary
+
+    paper, improved = run("paper.yaml"), run("recovery_pybullet.yaml")
+    assert not paper["recovered"]
+    assert improved["recovered"] and abs(improved["psi_dot_impact"]) <= 0.8 + 0.05
