@@ -9,6 +9,7 @@ A scenario file becomes a campaign when it has a ``campaign`` section::
         - name: weak_1
           overrides: {pushes: [{force: [1, 0, 0], height: 0.9, start: 0.2, duration: 0.2}]}
           calibrate: {target: 0.30}  # bisection on the force of push 0 to reach psi_dot_d = 0.30 rad/s
+                                     # (+ controller: <config> or measure: open_loop, see below)
           paper: {psi_dot_d: 0.30, t_d: 0.2, l_r: 0.0, b_dot_max: 0.0, psi_max: 0.06, psi_dot_impact: 0.38}
       grid:                         # or/and a Cartesian product of values at dotted paths
         pushes.0.force: [[40, 0, 0], [60, 0, 0]]
@@ -24,6 +25,15 @@ runs; the key covers the run, the scenario, the content of the robot and control
 overrides), the backend and the toolbox version, so an edited config redoes the runs. The report says
 which runs were reused (``reused`` in ``results.json``). Run names are unique (a grid value -90
 is ``m90``), and a campaign whose names would still collide is refused before anything runs.
+
+Calibrations (``calibrate``) are made first, each distinct one once: ψ̇_d measured with the run's own
+controller (default), with a named controller (``calibrate: {target: 0.6, controller:
+../configs/controllers/paper.yaml}``, optionally ``controller_overrides``) or with the controller off
+(``measure: open_loop``). With a named controller or open loop the found force does not depend on the
+run's controller, so the variants of a run share one calibration and run on *the same push*. Each is
+kept in ``<out>/calibrations/<key>.json`` under its :func:`calibration_key` (the search, the scenario
+without its controller, the content of the robot config and of the controller the search runs, the
+backend, the toolbox version) and reused by later invocations; a run's resume key includes it.
 """
 
 from __future__ import annotations
@@ -166,11 +176,14 @@ def _check_unique_names(runs: list[tuple[RunSpec, dict[str, Any]]]) -> None:
         seen[run.name] = i
 
 
-def resume_key(run: RunSpec, scenario: dict[str, Any], backend: str, resolved: Any = None) -> str:
+def resume_key(
+    run: RunSpec, scenario: dict[str, Any], backend: str, resolved: Any = None, calibration: str | None = None
+) -> str:
     """The hash a finished run is reused under: the run's specification, its scenario as written, the
     backend, the toolbox version and, with ``resolved`` (a parsed
     :class:`~toolbox.experiments.scenario.Scenario`), the content of the robot and controller configs
-    it names (after the overrides), so that editing a config file redoes the runs that use it."""
+    it names (after the overrides), so that editing a config file redoes the runs that use it; with
+    ``calibration`` (its :func:`calibration_key`), the content of the calibration's controller too."""
     from toolbox import __version__
 
     blob: dict[str, Any] = {
@@ -179,6 +192,8 @@ def resume_key(run: RunSpec, scenario: dict[str, Any], backend: str, resolved: A
         "backend": backend,
         "toolbox": __version__,
     }
+    if calibration is not None:
+        blob["calibration"] = calibration
     if resolved is not None:
         blob["robot_config"] = resolved.robot_config.model_dump(mode="json")
         blob["controller_config"] = resolved.controller_config.model_dump(mode="json")
@@ -199,18 +214,90 @@ def finished_summary(summary_path: Path, key: str, name: str) -> dict[str, Any] 
     return old
 
 
+# Keys of a scenario that do not change what a calibration measures (the controller is keyed by content).
+_NOT_CALIBRATION = ("name", "description", "controller", "controller_overrides", "campaign")
+
+
+def calibration_scenario(data: dict[str, Any], cal: CalibrateSpec) -> dict[str, Any]:
+    """The scenario data the force search of ``cal`` runs: ``data`` itself, or with ``cal.controller``
+    (and ``cal.controller_overrides``, not the run's) as its controller."""
+    if cal.controller is None:
+        return data
+    d = copy.deepcopy(data)
+    d["controller"] = cal.controller
+    d["controller_overrides"] = copy.deepcopy(cal.controller_overrides)
+    return d
+
+
+def resolve_calibration(run: RunSpec, data: dict[str, Any], path: Path) -> Any:
+    """The parsed scenario of run ``run``'s calibration (its controller loaded and validated), or None
+    without one; one-line :class:`ConfigError` naming the run and ``calibrate.controller``."""
+    from toolbox.experiments.scenario import parse_scenario
+
+    cal = run.calibrate
+    if cal is None:
+        return None
+    if cal.controller is not None and not (path.parent / cal.controller).resolve().is_file():
+        raise ConfigError(
+            f"campaign run '{run.name}': calibrate.controller: config file not found: "
+            f"{(path.parent / cal.controller).resolve()} (a path relative to the scenario file)"
+        )
+    try:
+        return parse_scenario(calibration_scenario(data, cal), path)
+    except ConfigError as exc:
+        raise ConfigError(f"campaign run '{run.name}': calibrate: {exc}") from None
+
+
+def calibration_key(cal: CalibrateSpec, data: dict[str, Any], backend: str, resolved: Any) -> str:
+    """The hash a calibration is kept under: the search ``cal``, the run's scenario without its name and
+    controller, the backend, the toolbox version, the content of the robot config and of what the search
+    depends on in the controller (``resolved``: :func:`resolve_calibration`): the whole config closed
+    loop, the control period open loop. Runs (variants) with equal keys share one calibration."""
+    from toolbox import __version__
+
+    ctrl = resolved.controller_config
+    blob = {
+        "calibrate": cal.model_dump(mode="json", exclude={"controller", "controller_overrides"}),
+        "scenario": {k: v for k, v in data.items() if k not in _NOT_CALIBRATION},
+        "backend": backend,
+        "toolbox": __version__,
+        "robot_config": resolved.robot_config.model_dump(mode="json"),
+        "controller": (
+            {"resolve_period": ctrl.resolve_period}
+            if cal.measure == "open_loop"
+            else ctrl.model_dump(mode="json")
+        ),
+    }
+    text = json.dumps(blob, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def finished_calibration(path: Path, key: str) -> dict[str, Any] | None:
+    """The calibration kept at ``path`` if it is valid and has key ``key``, else None (redone)."""
+    try:
+        old = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    if not isinstance(old, dict) or old.get("key") != key or not isinstance(old.get("force"), float | int):
+        return None
+    return old
+
+
 # --------------------------------------------------------------------------------------------------
 # Worker side (runs in the process pool)
 # --------------------------------------------------------------------------------------------------
 
 
-
 def calibrate_force(data: dict[str, Any], path: Path, cal: CalibrateSpec, backend: str) -> dict[str, Any]:
     """Bisection on the force magnitude of push ``cal.push`` until ψ̇_d is within the tolerance.
 
-    Each trial runs only until shortly after the end of the pushes; a trial in which the robot falls
-    counts as too strong. Returns the force found, the achieved value, the number of trials and
-    whether the tolerance was met.
+    ψ̇_d is measured as ``cal.measure`` says: closed loop with the run's controller or
+    ``cal.controller`` (:func:`calibration_scenario`), each trial run only until shortly after the end
+    of the pushes, a trial in which the robot falls or the supervisor gives up counting as too strong;
+    or open loop (:func:`~toolbox.experiments.open_loop.open_loop_push`, controller off), a trial in
+    which the robot falls before the push ends counting as too strong. Returns the force found (N),
+    the achieved value, the number of trials, whether the tolerance was met, the measure and the
+    calibration's controller (None: the run's own).
     """
     from toolbox.experiments.runner import run_scenario
     from toolbox.experiments.scenario import parse_scenario
@@ -220,20 +307,33 @@ def calibrate_force(data: dict[str, Any], path: Path, cal: CalibrateSpec, backen
         raise ConfigError("calibrate needs a scenario with at least one push")
     end = max(p["start"] + p["duration"] for p in pushes)
     short = min(float(data["duration"]), end + 0.06)
+    cal_data = calibration_scenario(data, cal)
 
     def measure(force: float) -> float:
-        """ψ̇_d with this force; a robot that falls, or whose supervisor gives up, before the push ends
-        counts as too strong (+inf)."""
-        sc = parse_scenario(with_push_force(data, cal.push, force, short), path)
+        """ψ̇_d with this force (rad/s); too strong (see above): +inf."""
+        sc = parse_scenario(with_push_force(cal_data, cal.push, force, short), path)
+        if cal.measure == "open_loop":
+            from toolbox.experiments.open_loop import open_loop_push
+
+            ol = open_loop_push(sc, backend, peak_window=0.0)
+            return math.inf if ol["fell"] else float(ol["psi_dot_end"])
         s = run_scenario(sc, backend=backend, mpcs=mpcs_for(sc)).summary
         return math.inf if s["fell"] or s.get("supervisor_gave_up") else float(s["psi_dot_d"])
+
+    info = {"measure": cal.measure, "controller": cal.controller}
 
     lo, hi = cal.force_min, cal.force_max
     v_lo, v_hi = measure(lo), measure(hi)
     trials = 2
     if not (v_lo <= cal.target <= v_hi):
         best = lo if abs(v_lo - cal.target) < abs(v_hi - cal.target) else hi
-        return {"force": best, "achieved": v_lo if best == lo else v_hi, "trials": trials, "converged": False}
+        return {
+            "force": best,
+            "achieved": v_lo if best == lo else v_hi,
+            "trials": trials,
+            "converged": False,
+            **info,
+        }
     force, value = lo, v_lo
     for _ in range(cal.max_iterations):
         force = 0.5 * (lo + hi)
@@ -250,7 +350,15 @@ def calibrate_force(data: dict[str, Any], path: Path, cal: CalibrateSpec, backen
         "achieved": value,
         "trials": trials,
         "converged": abs(value - cal.target) <= cal.tolerance,
+        **info,
     }
+
+
+def execute_calibration(payload: dict[str, Any]) -> dict[str, Any]:
+    """One calibration (worker entry): :func:`calibrate_force` of the payload, with its key."""
+    cal = CalibrateSpec.model_validate(payload["calibrate"])
+    result = calibrate_force(payload["scenario"], Path(payload["path"]), cal, payload["backend"])
+    return {**result, "key": payload["key"]}
 
 
 def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
@@ -264,9 +372,10 @@ def execute_run(payload: dict[str, Any]) -> dict[str, Any]:
 
         return execute_cell(payload, run.recovery)
     data, path, backend = payload["scenario"], Path(payload["path"]), payload["backend"]
-    calibration = None
+    calibration = payload.get("calibration")
     if run.calibrate is not None:
-        calibration = calibrate_force(data, path, run.calibrate, backend)
+        if calibration is None:
+            calibration = calibrate_force(data, path, run.calibrate, backend)
         data = with_push_force(data, run.calibrate.push, calibration["force"], None)
     scenario = parse_scenario(data, path)
     result = run_scenario(scenario, backend=backend, mpcs=mpcs_for(scenario))
@@ -315,20 +424,39 @@ def run_campaign(
 ) -> list[dict[str, Any]]:
     """Run every run of the campaign (skipping finished ones), then write the campaign report.
 
-    Runs go to a local process pool of ``workers`` processes (default: the spec's, else the cores),
-    or, with ``dask`` (or the spec's ``dask``) the address of a Dask scheduler, to that cluster.
+    The calibrations the runs to do need are made first, each distinct one (:func:`calibration_key`)
+    once, and kept in ``<out>/calibrations/``. Runs go to a local process pool of ``workers`` processes
+    (default: the spec's, else the cores), or, with ``dask`` (or the spec's ``dask``) the address of a
+    Dask scheduler, to that cluster.
     """
     runs = expand_runs(scenario_data, spec)  # run names unique, else ConfigError
     resolved = resolve_runs(runs, path)  # every run validated before any starts
+    cal_resolved = [resolve_calibration(run, data, path) for run, data in runs]
     payloads, done = [], {}
+    cal_dir = out_dir / "calibrations"
+    cal_jobs: dict[str, dict[str, Any]] = {}
+    cal_done: dict[str, dict[str, Any]] = {}
     atomic.remove_stale_temporaries(out_dir)  # left by a killed campaign
-    for (run, data), sc in zip(runs, resolved, strict=True):
-        h = resume_key(run, data, backend, sc)
+    for (run, data), sc, cal_sc in zip(runs, resolved, cal_resolved, strict=True):
+        ckey = None if run.calibrate is None else calibration_key(run.calibrate, data, backend, cal_sc)
+        h = resume_key(run, data, backend, sc, ckey)
         run_out = out_dir / "runs" / run.name
         old = finished_summary(run_out / "summary.json", h, run.name)
         if old is not None:
             done[run.name] = {**old, "reused": True}
             continue
+        if ckey is not None and ckey not in cal_done and ckey not in cal_jobs:
+            kept = finished_calibration(cal_dir / f"{ckey}.json", ckey)
+            if kept is not None:
+                cal_done[ckey] = kept
+            else:
+                cal_jobs[ckey] = {
+                    "calibrate": run.calibrate.model_dump(mode="json"),
+                    "scenario": data,
+                    "path": str(path),
+                    "backend": backend,
+                    "key": ckey,
+                }
         payloads.append(
             {
                 "run": run.model_dump(),
@@ -337,48 +465,84 @@ def run_campaign(
                 "backend": backend,
                 "hash": h,
                 "out": str(run_out),
+                "calibration_key": ckey,
             }
         )
     n_workers = workers or spec.workers or os.cpu_count() or 1
-    n_workers = max(1, min(n_workers, len(payloads))) if payloads else 1
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(runs), initial=len(done), desc=scenario_data.get("name", "campaign"), unit="run")
     address = dask or spec.dask
-    try:
-        if address is not None and payloads:
-            for s in _run_on_dask(address, payloads):
-                done[s["run"]] = s
-                if bar is not None:
-                    bar.update(1)
-        elif n_workers == 1:
-            for p in payloads:
-                s = execute_run(p)
-                done[s["run"]] = s
-                if bar is not None:
-                    bar.update(1)
-        else:
-            with ProcessPoolExecutor(max_workers=n_workers) as pool:
-                pending = {pool.submit(execute_run, p) for p in payloads}
-                while pending:
-                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for fut in finished:
-                        s = fut.result()
-                        done[s["run"]] = s
-                        if bar is not None:
-                            bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
+
+    def store(c: dict[str, Any]) -> None:
+        cal_done[c["key"]] = c
+        atomic.write_json(cal_dir / f"{c['key']}.json", c)
+
+    jobs = list(cal_jobs.values())
+    _execute(execute_calibration, jobs, n_workers, address, store, progress, "calibrations")
+    for p in payloads:
+        if p["calibration_key"] is not None:
+            p["calibration"] = cal_done[p["calibration_key"]]
+
+    def record(s: dict[str, Any]) -> None:
+        done[s["run"]] = s
+
+    name = scenario_data.get("name", "campaign")
+    _execute(execute_run, payloads, n_workers, address, record, progress, name, len(runs), len(done))
     summaries = [{"reused": False, **done[run.name]} for run, _ in runs if run.name in done]
     write_campaign_report(summaries, spec, scenario_data, out_dir)
     return summaries
 
 
-def _run_on_dask(address: str, payloads: list[dict[str, Any]]):
-    """Submit the runs to the Dask scheduler at ``address``; yield their summaries as they finish."""
+def _execute(
+    fn: Any,
+    payloads: list[dict[str, Any]],
+    n_workers: int,
+    address: str | None,
+    on_result: Any,
+    progress: bool,
+    desc: str,
+    total: int | None = None,
+    initial: int = 0,
+) -> None:
+    """``on_result(fn(p))`` for every payload: on the Dask scheduler at ``address``, else on a process
+    pool of ``n_workers`` (one process: in this one), with a progress bar of ``total`` items of which
+    ``initial`` are already done."""
+    if not payloads:
+        return
+    n_workers = max(1, min(n_workers, len(payloads)))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total or len(payloads), initial=initial, desc=desc, unit="run")
+    try:
+        if address is not None:
+            results: Any = _run_on_dask(address, payloads, fn)
+        elif n_workers == 1:
+            results = (fn(p) for p in payloads)
+        else:
+            results = _run_on_pool(n_workers, payloads, fn)
+        for r in results:
+            on_result(r)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _run_on_pool(n_workers: int, payloads: list[dict[str, Any]], fn: Any):
+    """Run ``fn`` on the payloads on a local process pool; yield the results as they finish."""
+    with ProcessPoolExecutor(max_workers=n_workers) as pool:
+        pending = {pool.submit(fn, p) for p in payloads}
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                yield fut.result()
+
+
+def _run_on_dask(address: str, payloads: list[dict[str, Any]], fn: Any = None):
+    """Submit ``fn`` (default :func:`execute_run`) on the payloads to the Dask scheduler at
+    ``address``; yield the results as they finish."""
+    fn = fn or execute_run
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -388,7 +552,7 @@ def _run_on_dask(address: str, payloads: list[dict[str, Any]]):
     except OSError as exc:
         raise ToolboxError(f"--dask {address}: cannot reach the scheduler ({exc})") from None
     try:
-        futures = [client.submit(execute_run, p, pure=False) for p in payloads]
+        futures = [client.submit(fn, p, pure=False) for p in payloads]
         for fut in as_completed(futures):
             yield fut.result()
     finally:

@@ -33,11 +33,33 @@ class CalibrateSpec(_Strict):
     )
     tolerance: float = Field(default=0.01, gt=0.0, description="Accepted |error| of the quantity.")
     max_iterations: int = Field(default=30, ge=1, le=100, description="Bisection steps at most.")
+    measure: Literal["closed_loop", "open_loop"] = Field(
+        default="closed_loop",
+        description="How ψ̇_d is measured during the search: 'closed_loop' with a controller running (the "
+        "paper's measure), 'open_loop' with the controller off (toolbox.experiments.open_loop: wheels "
+        "holding their pre-push velocity, upper body held).",
+    )
+    controller: str | None = Field(
+        default=None,
+        min_length=1,
+        description="measure closed_loop only: the controller config the search runs, path relative to the "
+        "scenario file, instead of the run's own (with the run's controller_overrides) — so that variants "
+        "with different controllers are calibrated on the same pushes.",
+    )
+    controller_overrides: dict[str, Any] = Field(
+        default_factory=dict,
+        description="Deep-merged into 'controller' (needs 'controller'); the run's controller_overrides "
+        "are not applied to it.",
+    )
 
     @model_validator(mode="after")
     def _range(self) -> CalibrateSpec:
         if self.force_min >= self.force_max:
             raise ValueError(f"force_min = {self.force_min} N must be < force_max = {self.force_max} N")
+        if self.measure == "open_loop" and self.controller is not None:
+            raise ValueError("controller is for measure: closed_loop (open_loop runs no controller)")
+        if self.controller_overrides and self.controller is None:
+            raise ValueError("controller_overrides needs controller (the config they are merged into)")
         return self
 
 

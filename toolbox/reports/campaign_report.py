@@ -69,7 +69,131 @@ def table_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> t
 
 
 def fig8_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> tuple[str, bytes]:
-    """The paper's Fig. 8 table with this toolbox's numbers beside the paper's, and a comparison plot."""
+    """The paper's Fig. 8 table with this toolbox's numbers beside the paper's, and a comparison plot.
+
+    With controller variants (run names ``<row>__<variant>``), the variants side by side on each row
+    (force, ψ̇_d, outcome, touchdown rate), a summary per variant, then each variant's table."""
+    variants: dict[str, list[dict[str, Any]]] = {}
+    for s in summaries:
+        variants.setdefault(_variant(s), []).append(s)
+    if len(variants) <= 1:
+        return _fig8_single(summaries, scenario)
+    return _fig8_variants(variants, scenario)
+
+
+def _row(s: dict[str, Any]) -> str:
+    return s["run"].rsplit("__", 1)[0]
+
+
+def _calibration_text(s: dict[str, Any]) -> str:
+    """How a row's force was found (its calibration's measure and controller)."""
+    cal = s.get("calibration") or {}
+    if not cal:
+        return "not calibrated"
+    if cal.get("measure") == "open_loop":
+        return "ψ̇_d open loop (controller off)"
+    ctrl = cal.get("controller")
+    return f"ψ̇_d with `{ctrl}` running" if ctrl else "ψ̇_d with the row's own controller running"
+
+
+def _within(s: dict[str, Any]) -> bool | None:
+    """A recovered run's touchdown within ψ̇_lim + 0.05 rad/s (None: not recovered or no touchdown)."""
+    imp, lim = _impact(s), s.get("psi_dot_impact_limit")
+    if not s["recovered"] or imp is None or lim is None:
+        return None
+    return imp <= lim + 0.05
+
+
+def _fig8_variants(variants: dict[str, list[dict[str, Any]]], scenario: dict[str, Any]) -> tuple[str, bytes]:
+    """The Fig. 8 report of several controller variants (see :func:`fig8_report`)."""
+    names = list(variants)
+    rows: list[str] = []
+    by: dict[tuple[str, str], dict[str, Any]] = {}
+    for v, runs in variants.items():
+        for s in runs:
+            by[(_row(s), v)] = s
+            if _row(s) not in rows:
+                rows.append(_row(s))
+    forces = {r: {round(_force(by[(r, v)]) or 0.0, 6) for v in names if (r, v) in by} for r in rows}
+    same = all(len(f) == 1 for f in forces.values())
+    how = sorted({_calibration_text(s) for runs in variants.values() for s in runs})
+    lines = [
+        "# Fig. 8 of the paper: controllers on the same pushes" if same else "# Fig. 8 of the paper",
+        "",
+        scenario.get("description", ""),
+        "",
+        f"Forces found by bisection on {', '.join(how)}; "
+        + (
+            "every variant runs each row with the same force."
+            if same
+            else "**the variants' forces differ** (each calibrated with its own controller), so the rows "
+            "are not the same pushes."
+        ),
+        "",
+        "| variant | rows recovered | touchdowns ≤ ψ̇_lim + 0.05 | largest touchdown rate [rad/s] | "
+        "rows lost |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for v in names:
+        runs = variants[v]
+        rec = [s for s in runs if s["recovered"]]
+        ok = [s for s in rec if _within(s)]
+        imps = [_impact(s) for s in rec if _impact(s) is not None]
+        lost = ", ".join(_row(s) for s in runs if not s["recovered"]) or "—"
+        lines.append(
+            f"| {v} | {len(rec)} / {len(runs)} | {len(ok)} / {len(rec)} | "
+            f"{_fmt(max(imps) if imps else None)} | {lost} |"
+        )
+    head = "| row | t_d [s] | paper ψ̇_d | ψ̇_d open loop | " + " | ".join(
+        f"{v}: force [N] | {v}: ψ̇_d | {v}: outcome | {v}: ψ̇_i" for v in names
+    )
+    lines += ["", "## Per row", "", head + " |", "|" + " --- |" * (4 + 4 * len(names))]
+    for r in rows:
+        first = next(by[(r, v)] for v in names if (r, v) in by)
+        cells = []
+        for v in names:
+            s = by.get((r, v))
+            cells += (
+                ["—"] * 4
+                if s is None
+                else [_fmt(_force(s), 1), _fmt(s["psi_dot_d"]), run_outcome(s), _fmt(_impact(s))]
+            )
+        lines.append(
+            f"| {r} | {_fmt(first['t_d'])} | {_fmt((first.get('paper') or {}).get('psi_dot_d'))} | "
+            f"{_fmt(first.get('psi_dot_d_open_loop'))} | " + " | ".join(cells) + " |"
+        )
+    for v in names:
+        md, _ = _fig8_single(variants[v], scenario)
+        table = md.split("\n")[6:]  # the single-variant table and notes, without its title
+        lines += ["", f"## Variant `{v}`, beside the paper", ""] + table
+    fig, axes = plt.subplots(1, 4, figsize=(14, 3.6), constrained_layout=True)
+    x = np.arange(len(rows))
+    width = 0.8 / (len(names) + 1)
+    for ax, (key, label) in zip(axes, METRICS, strict=True):
+        for i, v in enumerate(names):
+            vals = []
+            for r in rows:
+                s = by.get((r, v))
+                val = None if s is None else (_impact(s) if key == "psi_dot_impact" else s[key])
+                vals.append(np.nan if val is None else val)
+            ax.bar(x - 0.4 + (i + 0.5) * width, vals, width, label=v)
+        paper = [(by[(r, names[0])].get("paper") or {}).get(key) if (r, names[0]) in by else None
+                 for r in rows]
+        ax.bar(
+            x - 0.4 + (len(names) + 0.5) * width,
+            [np.nan if p is None else p for p in paper],
+            width,
+            label="paper",
+            color="0.6",
+        )
+        ax.set_xticks(x, rows, rotation=60, fontsize=7)
+        ax.set_title(label)
+    axes[0].legend(fontsize=7)
+    return "\n".join(lines) + "\n", _png(fig)
+
+
+def _fig8_single(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> tuple[str, bytes]:
+    """The paper's Fig. 8 table of one controller, its numbers beside the paper's, and a plot."""
     lines = [
         "# Fig. 8 of the paper, reproduced",
         "",
