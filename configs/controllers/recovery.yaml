@@ -16,8 +16,13 @@ tilt:                         # objective (22)-(24): w1, w2, w3 (not published i
     tilt_angle: 100.0         # at the speed limit in the Fig. 8 medium rows; 100 lands in 0.4-0.7 s)
     tilt_rate: 10.0
     jerk: 1.0e-3
-  upper_body_reach_toward_tilt: 0.0  # m: as paper.yaml (0.01 keeps the hard tilt QP feasible on 98.6 %
-                                     # of random falling states instead of 94.4 %, ratio 0.894 not 0.905)
+  upper_body_reach_toward_tilt: 0.0  # m: as paper.yaml (0.01: hard tilt QP feasible on 98.6 % of random
+                                     # falling states instead of 94.4 %, but ratio 0.894 not 0.905)
+  upper_body_reach_cap_delay: 1      # samples: the cap above from the 2nd sample on, the robot's reach at
+                                     # the 1st. A state leaning 3-5 cm towards the tilt cannot be back at 0
+                                     # within T (it needs jerks ~1e14 m/s^3): with 0 the hard tilt QP is
+                                     # infeasible there (8 of 143 random falling states), with 1 never;
+                                     # the largest recovered push is the same (389 N)
 landing:                      # section V-A: tracking weights at zero
   weights:
     cop_centring: 10.0

@@ -257,6 +257,15 @@ class TiltSection(_Strict):
         "which gravity stops restoring; at the base velocity limit the robot then falls (Fig. 8 "
         "campaign, reduced backend: 7 of 9 rows recovered with null, 9 of 9 with 0).",
     )
+    upper_body_reach_cap_delay: int = Field(
+        default=0,
+        ge=0,
+        le=10,
+        description="Samples at the start of the horizon at which upper_body_reach_toward_tilt is not "
+        "applied (the robot's reach box is), so that a state whose upper body already leans towards "
+        "the tilt beyond the cap does not make the tilt QP infeasible at its first samples. 0 "
+        "(default, the paper's controller): the cap at every sample.",
+    )
     model: Literal["linear", "nonlinear"] = Field(
         default="linear",
         description="'linear': the paper's tilt MPC, linearised rotation (4) and relation (7), a QP; "

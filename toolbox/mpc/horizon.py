@@ -67,3 +67,13 @@ def tilt_reach_bounds(robot: Robot, ctrl: ControllerConfig, axis: str) -> tuple[
     k_n = robot.reach_along(robot.axis(axis).normal)
     toward = ctrl.tilt.upper_body_reach_toward_tilt
     return -k_n, k_n if toward is None else min(k_n, float(toward))
+
+
+def tilt_reach_upper(robot: Robot, ctrl: ControllerConfig, axis: str) -> np.ndarray:
+    """Upper bound of ``c̄ − b̄`` along the tilt direction at each of the N samples of the tilt MPCs'
+    reach constraint (26), m: the robot's reach along it at the first
+    ``ctrl.tilt.upper_body_reach_cap_delay`` samples, the bound of :func:`tilt_reach_bounds` after."""
+    k_n = robot.reach_along(robot.axis(axis).normal)
+    hi = np.full(ctrl.horizon, tilt_reach_bounds(robot, ctrl, axis)[1])
+    hi[: ctrl.tilt.upper_body_reach_cap_delay] = k_n
+    return hi

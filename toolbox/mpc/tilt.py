@@ -7,7 +7,8 @@ along the axis is held still (the controller commands zero velocity along it).
 
 Objective ``w₁ O₁ + w₂ O₂ + w₃ O₃`` of (22)–(24). Constraints: (25) base velocity and acceleration
 along x (hard), (26) upper-body reach along x (soft; towards the tilt direction at most
-``tilt.upper_body_reach_toward_tilt``, see :func:`~toolbox.mpc.horizon.tilt_reach_bounds`), (27) Ψ ≥ 0 (soft).
+``tilt.upper_body_reach_toward_tilt`` from sample ``tilt.upper_body_reach_cap_delay`` + 1 on, see
+:func:`~toolbox.mpc.horizon.tilt_reach_upper`), (27) Ψ ≥ 0 (soft).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import casadi as ca
 from toolbox.model.config import ControllerConfig
 from toolbox.model.prediction import prediction_matrices, tilt_prediction
 from toolbox.model.robot import Robot
-from toolbox.mpc.horizon import AxisMotion, rotate_to_frame, tilt_reach_bounds
+from toolbox.mpc.horizon import AxisMotion, rotate_to_frame, tilt_reach_bounds, tilt_reach_upper
 from toolbox.mpc.state import parameter_symbols
 from toolbox.qp.definition import ConstraintGroup, QpDefinition
 
@@ -56,7 +57,8 @@ def tilt_definition(robot: Robot, ctrl: ControllerConfig, axis: str) -> QpDefini
         w.tilt_angle * ca.sumsqr(Psi) + w.tilt_rate * ca.sumsqr(Psi_dot) + w.jerk * ca.sumsqr(x)
     )
     vmax, amax = robot.limits.base_velocity, robot.limits.base_acceleration
-    reach_lo, reach_hi = tilt_reach_bounds(robot, ctrl, axis)
+    reach_lo, _ = tilt_reach_bounds(robot, ctrl, axis)
+    reach_hi = ca.DM(tilt_reach_upper(robot, ctrl, axis))
     constraints = [
         ConstraintGroup("base_velocity", b.vel, -vmax, vmax),
         ConstraintGroup("base_acceleration", b.acc, -amax, amax),

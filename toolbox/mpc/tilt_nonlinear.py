@@ -93,7 +93,7 @@ from toolbox.model.config import ControllerConfig
 from toolbox.model.equations import tilt_dynamics_along_direction
 from toolbox.model.prediction import check_sampling_period, prediction_matrices
 from toolbox.model.robot import Robot
-from toolbox.mpc.horizon import AxisMotion, rotate_to_frame, tilt_reach_bounds
+from toolbox.mpc.horizon import AxisMotion, rotate_to_frame, tilt_reach_bounds, tilt_reach_upper
 from toolbox.mpc.plan import Plan, assess_validity
 from toolbox.mpc.state import MpcState, References, pack_parameters, parameter_symbols
 from toolbox.qp.casadi_conic import silenced_c_output
@@ -241,9 +241,10 @@ def _nlp(
     parts = [jerks, psi, psi_dot]
     inf = np.inf
     vmax, amax = robot.limits.base_velocity, robot.limits.base_acceleration
-    reach_lo, reach_hi = tilt_reach_bounds(robot, ctrl, axis)
+    reach_lo, _ = tilt_reach_bounds(robot, ctrl, axis)
+    reach_hi = tilt_reach_upper(robot, ctrl, axis)  # (N,): the cap toward the tilt after its delay
     reach = hz.c.pos - hz.b.pos
-    linear_rows: list[tuple[str, ca.SX, float, float]] = [
+    linear_rows: list[tuple[str, ca.SX, float | np.ndarray, float | np.ndarray]] = [
         ("base_velocity", hz.b.vel, -vmax, vmax),
         ("base_acceleration", hz.b.acc, -amax, amax),
     ]
@@ -457,7 +458,8 @@ class NonlinearTiltMpc:
             slices[name] = slice(k, k + N)
             k += N
         vmax, amax = self.robot.limits.base_velocity, self.robot.limits.base_acceleration
-        reach_lo, reach_hi = tilt_reach_bounds(self.robot, self.ctrl, self.axis)
+        reach_lo, _ = tilt_reach_bounds(self.robot, self.ctrl, self.axis)
+        reach_hi = ca.DM(tilt_reach_upper(self.robot, self.ctrl, self.axis))
         reach = hz.c.pos - hz.b.pos
         terms = [
             ca.fabs(hz.b.vel) - vmax,
