@@ -256,9 +256,11 @@ def calibration_key(cal: CalibrateSpec, data: dict[str, Any], backend: str, reso
     from toolbox import __version__
 
     ctrl = resolved.controller_config
+    scenario = {k: v for k, v in data.items() if k not in _NOT_CALIBRATION}
+    scenario["duration"] = _trial_duration(data)  # what the trials simulate
     blob = {
         "calibrate": cal.model_dump(mode="json", exclude={"controller", "controller_overrides"}),
-        "scenario": {k: v for k, v in data.items() if k not in _NOT_CALIBRATION},
+        "scenario": scenario,
         "backend": backend,
         "toolbox": __version__,
         "robot_config": resolved.robot_config.model_dump(mode="json"),
@@ -270,6 +272,16 @@ def calibration_key(cal: CalibrateSpec, data: dict[str, Any], backend: str, reso
     }
     text = json.dumps(blob, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _trial_duration(data: dict[str, Any]) -> float:
+    """How long each trial of a calibration simulates, s: until 0.06 s after the last push ends (at most
+    the scenario's duration)."""
+    pushes = data.get("pushes") or []
+    if not pushes:
+        raise ConfigError("calibrate needs a scenario with at least one push")
+    end = max(float(p["start"]) + float(p["duration"]) for p in pushes)
+    return min(float(data["duration"]), end + 0.06)
 
 
 def finished_calibration(path: Path, key: str) -> dict[str, Any] | None:
@@ -302,11 +314,7 @@ def calibrate_force(data: dict[str, Any], path: Path, cal: CalibrateSpec, backen
     from toolbox.experiments.runner import run_scenario
     from toolbox.experiments.scenario import parse_scenario
 
-    pushes = data.get("pushes") or []
-    if not pushes:
-        raise ConfigError("calibrate needs a scenario with at least one push")
-    end = max(p["start"] + p["duration"] for p in pushes)
-    short = min(float(data["duration"]), end + 0.06)
+    short = _trial_duration(data)
     cal_data = calibration_scenario(data, cal)
 
     def measure(force: float) -> float:
