@@ -6,7 +6,8 @@
 # end of the push is no longer its largest and the same psi_dot_d came with about twice the paper's
 # tilt (weak_2: psi_max 0.31 rad against the paper's 0.16; with constant pushes 0.14).
 # psi_dot_d is calibrated with the controller running, as the paper measures it; each row also reports
-# psi_dot_d open loop (the same push with the controller off), so controllers compare on the same pushes.
+# psi_dot_d open loop (the same push with the controller off). fig8_compare.yaml runs these rows with
+# paper.yaml and recovery.yaml on the same pushes (calibrated with paper.yaml).
 name: fig8
 description: The push-recovery table of the paper's Fig. 8 (pushes from behind, standing still), reproduced.
 robot: ../configs/robots/pepper.yaml

@@ -218,3 +218,27 @@ def test_fig8_report_puts_variants_side_by_side():
     rows[3]["push_force"] = [[45.0, 0.0, 0.0]]
     assert "forces differ" in fig8_report(rows, {})[0]
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend,least_paper", [("reduced", 9), ("pybullet", 8)])
+def test_fig8_compare_recovers_every_row_with_the_recovery_controller(tmp_path, backend, least_paper):
+    """The shipped comparison, end to end: one calibration per row (with paper.yaml), both variants on
+    that force; recovery.yaml recovers all nine rows on both backends, paper.yaml all on the reduced
+    plant and all but strong_2 on PyBullet (base speed limit, README); recovered rows touch down
+    within ψ̇_lim + 0.05."""
+    path = ROOT / "scenarios" / "fig8_compare.yaml"
+    sc = load_scenario(path)
+    out = tmp_path / "cmp"
+    rows = run_campaign(sc.data, path, sc.spec.campaign, out, backend, progress=False, workers=1)
+    assert len(rows) == 18 and len(list((out / "calibrations").glob("*.json"))) == 9
+    by = {s["run"]: s for s in rows}
+    for name in {s["run"].rsplit("__", 1)[0] for s in rows}:
+        assert by[f"{name}__paper"]["push_force"] == by[f"{name}__recovery"]["push_force"], name
+    recovered = {
+        v: [s for s in rows if s["run"].endswith(f"__{v}") and s["recovered"]] for v in ("paper", "recovery")
+    }
+    assert len(recovered["recovery"]) == 9, [s["run"] for s in rows if not s["recovered"]]
+    assert len(recovered["paper"]) >= least_paper, [s["run"] for s in rows if not s["recovered"]]
+    for s in recovered["paper"] + recovered["recovery"]:
+        assert abs(s["psi_dot_impact"]) <= s["psi_dot_impact_limit"] + 0.05, s["run"]

@@ -37,7 +37,10 @@ supervisor:                   # Fig. 4
   landed_angle: 0.005         # rad
   settle_time: 0.1            # s on three wheels before leaving landing
   fallen_angle: 0.45          # rad: beyond any recoverable tilt of Pepper (paper max 0.32)
-  external_force_margin: 2.0 # rad/s^2: no landing decision while psi_ddot shows a push
+  external_force_margin: null  # paper.yaml's 2.0 rad/s^2 holds the no-tilt MPC (which brakes the base
+                               # towards zero velocity) while psi_ddot shows a push and the landing looks
+                               # safe; null goes to landing at once. Fig. 8 rows on PyBullet at the paper
+                               # controller's forces (fig8_compare.yaml): 9/9 instead of 8/9 (strong_2)
   impact_estimator: exact_rotation  # energy of the exact rotation (3); "paper" = (28)-(31)
 command:                      # toolbox.control.lag; the reduced plant's wheel loop has tau_b 0.02 s
   base_velocity_time_constant: 0.02  # s: the base command inverts the wheels' first-order velocity loop
