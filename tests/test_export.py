@@ -355,12 +355,20 @@ def test_state_and_command_csv_round_trip(tmp_path):
 
 @pytest.fixture(scope="module")
 def short_command_export(tmp_path_factory):
-    """N = 6 with recovery.yaml's command options (lag compensation, first-sample tilt acceleration)."""
+    """N = 6 with recovery.yaml's command options (lag compensation, first-sample tilt acceleration),
+    its reach cap delay and no external-force margin."""
     if shutil.which("cc") is None or shutil.which("make") is None:
         pytest.skip("no C toolchain")
     tmp = tmp_path_factory.mktemp("short_command_export")
     command = {"base_velocity_time_constant": 0.02, "tilt_acceleration": "first_sample"}
-    ctrl_yaml = _controller_yaml(tmp, "short_command.yaml", horizon=6, command=command)
+    ctrl_yaml = _controller_yaml(
+        tmp,
+        "short_command.yaml",
+        horizon=6,
+        command=command,
+        tilt__upper_body_reach_cap_delay=1,
+        supervisor__external_force_margin=None,
+    )
     out = tmp / "export"
     _, prep = export_controller(ROBOT_YAML, ctrl_yaml, out, prefix="tbx")
     proc = run_make(out, "lib", "build/example", variables={"CASADI_OPT": "-O0"})
@@ -372,6 +380,7 @@ def test_short_export_of_the_command_options_matches_python(short_command_export
     prep, lib = short_command_export
     rc, cc = prep.robot_config, prep.controller_config
     assert cc.command.base_velocity_time_constant == 0.02 and cc.command.tilt_acceleration == "first_sample"
+    assert cc.tilt.upper_body_reach_cap_delay == 1 and cc.supervisor.external_force_margin is None
     shipped = [load_scenario(SCENARIOS / "strong_push.yaml")]
     scenarios = [example_scenario(rc, cc), *(Scenario(s.spec, s.path, rc, cc) for s in shipped)]
     recs = record_scenarios(scenarios, rc, cc, prep.mpcs)
