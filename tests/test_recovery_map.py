@@ -191,6 +191,8 @@ def _summary(cell: str, variant: str, force: float | None, ratio: float | None) 
             },
             "open_loop": {"psi_dot_end": 1.4, "psi_end": 0.05, "base_velocity": 0.0},
             "ratio": {"ratio": ratio, "limit": None if ratio is None else 1.4 / ratio, "limit_status": "ok"},
+            "push_limit": {"force": 400.0, "status": "optimal", "liftoff_time": 0.0, "push_end": {}},
+            "force_ratio": None if force is None else force / 400.0,
         },
     }
 
@@ -208,7 +210,7 @@ def test_report_lists_every_variant_side_by_side():
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     side = [line for line in md.splitlines() if line.startswith("| behind, t_d 0.05 s")]
     assert "a: F* [N]" in md and "b: F* [N]" in md
-    assert "| 270.0 | 0.66 |" in side[0] and "| 290.0 | 0.71 |" in side[0]
+    assert "| 400.0 | 270.0 | 0.68 | 0.66 |" in side[0] and "| 290.0 | 0.72 | 0.71 |" in side[0]
     assert sum(1 for line in md.splitlines() if line.startswith("| side, t_d 0.2 s, v 0.5 m/s | ")) == 3
     assert "**non-monotonic**" in md and "not even the weakest push" in md
 
@@ -222,6 +224,7 @@ def test_recovery_map_campaign_end_to_end_with_a_fake_limit(tmp_path, monkeypatc
     from toolbox.experiments.campaign import run_campaign
 
     monkeypatch.setattr(rm, "viability_limit", lambda *a, model, **k: (2.0, "ok"))
+    monkeypatch.setattr(rm, "cell_push_limit", lambda *a, **k: {"force": 500.0, "status": "fake"})
     data = yaml.safe_load(SCENARIO.read_text())
     data["duration"] = 3.0
     data["campaign"]["variants"] = {"paper": {}}
@@ -235,6 +238,7 @@ def test_recovery_map_campaign_end_to_end_with_a_fake_limit(tmp_path, monkeypatc
     assert s["recovered"] and 150.0 < e["largest_force"] < 400.0
     assert e["search"]["smallest_failed"] - e["largest_force"] <= 0.1 * e["largest_force"] + 1e-9
     assert e["ratio"]["ratio"] == pytest.approx(e["open_loop"]["psi_dot_end"] / 2.0)
+    assert e["force_ratio"] == pytest.approx(e["largest_force"] / 500.0)
     assert np.linalg.norm(s["push_force"][0]) == pytest.approx(e["largest_force"])
     for name in ("report.md", "report.html", "report.png", "results.json"):
         assert (out / name).is_file()

@@ -346,6 +346,89 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_push_limit(args: argparse.Namespace, robot, limits) -> int:
+    """``toolbox viability --push-duration S --push-height M``: the push-inclusive limit F_lim."""
+    import math
+    import time
+
+    from toolbox.experiments.recovery_map_spec import DIRECTIONS
+    from toolbox.viability import ViabilityLimits
+    from toolbox.viability.push import liftoff_axis, push_limit
+
+    if args.push_duration is None or args.push_height is None:
+        raise ToolboxError("give both --push-duration S and --push-height M for the push limit")
+    if args.psi is not None or args.psi_grid is not None or args.out is not None:
+        raise ToolboxError("--psi, --psi-grid and --out do not apply to the push limit (it starts at rest)")
+    if args.model != "exact":
+        raise ToolboxError("--model must be exact for the push limit (relation (7) has no push term)")
+    axis, gain = args.axis, 1.0
+    if args.push_direction is not None:
+        if args.push_direction not in DIRECTIONS:
+            raise ToolboxError(
+                f"--push-direction must be one of {list(DIRECTIONS)}, got {args.push_direction!r}"
+            )
+        axis, gain = liftoff_axis(robot, math.radians(DIRECTIONS[args.push_direction]))
+        ctrl_limits = limits.to_dict()
+        k = robot.reach_along(robot.axis(axis).normal)
+        ctrl_limits["reach"] = [-k, k]
+        limits = ViabilityLimits.from_dict(ctrl_limits)
+    clock = time.perf_counter()
+    res = push_limit(
+        robot,
+        axis,
+        limits,
+        args.push_duration,
+        args.push_height,
+        profile=args.push_profile or "constant",
+        gain=gain,
+        base_velocity=args.base_velocity,
+        intervals=args.intervals,
+    )
+    wall = time.perf_counter() - clock
+    out = res.to_dict()
+    out["limits"] = limits.to_dict()
+    out["wall_time_s"] = wall
+    plant = None
+    if args.certify_plant and res.ok:
+        from toolbox.experiments.viability_check import certify_push_on_plant
+
+        parts = []
+        az = None if args.push_direction is None else math.radians(DIRECTIONS[args.push_direction])
+        for scale in (0.98, 1.0, 1.02):
+            c = certify_push_on_plant(robot, res, limits, azimuth=az, force=res.force_max * scale)
+            parts.append(
+                f"{scale:g} x: {'recovered' if c.recovered else 'NOT recovered'} "
+                f"(touchdown {c.touchdown_rate:.3f} rad/s, psi max {c.psi_max:.3f} rad, "
+                f"psi residual {c.psi_residual:.2e} rad)"
+            )
+        plant = "reduced plant, the optimum's motion replayed open loop with the push: " + "; ".join(parts)
+    if args.json:
+        if plant is not None:
+            out["plant_certification"] = plant
+        json.dump(out, sys.stdout)
+        sys.stdout.write("\n")
+        return 0 if res.ok else 1
+    e = res.push_end
+    print(
+        f"axis {axis}, push {args.push_duration:g} s {res.profile} at {args.push_height:g} m "
+        f"(gain n.u {gain:.3f}), base velocity {args.base_velocity:g} m/s: largest survivable push "
+        f"F_lim {res.force_max:.1f} N (status {res.status})"
+    )
+    print(
+        f"  push end (optimal control): psi {e['psi']:.4f} rad, psi_dot {e['psi_dot']:.4f} rad/s, "
+        f"base {e['b_vel']:.3f} m/s {e['b_acc']:.2f} m/s^2, upper-body offset {e['offset']:.3f} m; "
+        f"lift-off at {res.liftoff_time:.3f} s"
+    )
+    print(
+        f"  touchdown {res.touchdown_time:.3f} s after the push at {res.touchdown_rate:.3f} rad/s; "
+        f"certification residual {res.certification_residual:.2e} rad; {res.iterations} IPOPT iterations, "
+        f"solve {res.solve_time_s:.1f} s, wall {wall:.1f} s"
+    )
+    if plant is not None:
+        print("  " + plant)
+    return 0 if res.ok else 1
+
+
 def cmd_viability(args: argparse.Namespace) -> int:
     import math
 
@@ -364,6 +447,10 @@ def cmd_viability(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.upper_body_jerk) and args.upper_body_jerk > 0.0):
         raise ToolboxError(f"--upper-body-jerk must be a finite number > 0 m/s^3, got {args.upper_body_jerk}")
     limits = ViabilityLimits.from_configs(robot, ctrl, args.axis, upper_body_jerk=args.upper_body_jerk)
+    if args.push_duration is not None or args.push_height is not None:
+        return _cmd_push_limit(args, robot, limits)
+    if args.push_profile is not None or args.push_direction is not None:
+        raise ToolboxError("--push-profile and --push-direction need --push-duration and --push-height")
     if (args.psi is None) == (args.psi_grid is None):
         raise ToolboxError("give exactly one of --psi X and --psi-grid START:STOP:N")
     if args.psi is not None and not (math.isfinite(args.psi) and 0.0 <= args.psi < math.pi / 2):
@@ -444,6 +531,8 @@ def cmd_viability(args: argparse.Namespace) -> int:
             f"{out_dir / 'viability.json'}, {out_dir / 'viability.png'}"
         )
     return 0 if not region.failed else 1
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with its usage errors as one line ``toolbox: error: …`` (exit 2), like every other error
     (``--help`` still prints the usage)."""
@@ -556,12 +645,27 @@ def build_parser() -> argparse.ArgumentParser:
         default=50.0,
         help="bound on the upper-body offset's jerk, m/s^3 (default 50; the robot config has none)",
     )
+    p.add_argument(
+        "--push-duration",
+        type=float,
+        help="push limit: the push's duration, s (with --push-height; from rest on three wheels)",
+    )
+    p.add_argument("--push-height", type=float, help="push limit: height of the push above the ground, m")
+    p.add_argument(
+        "--push-profile", choices=["constant", "ramp", "half_sine"], help="push limit: profile (constant)"
+    )
+    p.add_argument(
+        "--push-direction",
+        help="push limit: behind, side, diagonal, front or side_right (sets the axis; default: the push "
+        "along the tilt direction of --axis)",
+    )
     p.add_argument("--out", help="with --psi-grid: output folder (default reports/viability/)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument(
         "--certify-plant",
         action="store_true",
-        help="with --psi: also replay the optimum open loop on the reduced plant (and from 2%% above it)",
+        help="with --psi or the push limit: also replay the optimum open loop on the reduced plant "
+        "(at 0.98, 1 and 1.02 x)",
     )
     p.set_defaults(func=cmd_viability)
     return parser

@@ -84,6 +84,7 @@ def cells(spec: RecoveryMapSpec, yaw: float = 0.0) -> list[tuple[str, dict[str, 
                     peak_window=spec.peak_window,
                     viability_model=spec.viability_model,
                     viability_intervals=spec.viability_intervals,
+                    push_limit=spec.push_limit,
                     search=spec.search,
                 )
                 out.append((f"{direction}_t{duration:g}_v{speed:g}", overrides, cell))
@@ -304,6 +305,77 @@ _MOTION = ("base_velocity", "base_acceleration", "upper_body_offset", "upper_bod
 
 
 # --------------------------------------------------------------------------------------------------
+# The push-inclusive limit of a cell's push (the force ratio's denominator)
+# --------------------------------------------------------------------------------------------------
+
+
+def cell_push_limit(
+    robot,
+    controller_config,
+    *,
+    direction: str,
+    duration: float,
+    height: float,
+    profile: str,
+    speed: float,
+    cache: Path | None = None,
+) -> dict[str, Any]:
+    """F_lim of a cell's push (:func:`toolbox.viability.push.push_limit`): the largest push of this shape
+    (direction in the base frame, duration s, height m, profile) that some admissible control survives
+    from standing at ``speed`` m/s forward, about the edge the push lifts the robot about
+    (:func:`~toolbox.viability.push.liftoff_axis`), with the limits of
+    :meth:`~toolbox.viability.ViabilityLimits.from_configs`.
+
+    Returns a JSON-ready dict: ``force`` (N, None if the solve failed or the push is not posed), ``status``,
+    ``axis``, ``gain``, ``base_velocity`` (along the tilt direction, m/s), the result's fields
+    (``push_end`` state, ``liftoff_time``, ``touchdown_time``, ``certification_residual``, ``solve_time_s``)
+    and ``cached``. With ``cache`` (a folder), the result is stored there as ``<sha256 of the problem>.json``
+    and read back by every later call with the same problem (one solve per push shape, not per variant).
+    """
+    import hashlib
+
+    from toolbox import atomic
+    from toolbox.viability import ViabilityLimits
+    from toolbox.viability.push import liftoff_axis, push_limit
+
+    axis, gain = liftoff_axis(robot, math.radians(DIRECTIONS[direction]))
+    limits = ViabilityLimits.from_configs(robot, controller_config, axis=axis)
+    v_along = float(speed) * float(robot.axis(axis).normal[0])  # forward speed along the tilt direction
+    problem = {
+        "robot": robot.config.model_dump(mode="json"),
+        "limits": limits.to_dict(),
+        "axis": axis,
+        "gain": gain,
+        "duration": float(duration),
+        "height": float(height),
+        "profile": profile,
+        "base_velocity": v_along,
+    }
+    key = hashlib.sha256(json.dumps(problem, sort_keys=True).encode()).hexdigest()[:20]
+    path = None if cache is None else Path(cache) / f"{key}.json"
+    if path is not None and path.is_file():
+        try:
+            return {**json.loads(path.read_text()), "cached": True}
+        except json.JSONDecodeError:
+            pass  # a damaged cache entry: solve again
+    clock = time.perf_counter()
+    try:
+        res = push_limit(
+            robot, axis, limits, duration, height, profile=profile, gain=gain, base_velocity=v_along
+        )
+    except ConfigError as exc:
+        out = {"force": None, "status": f"not posed: {exc}", "axis": axis, "gain": gain}
+    else:
+        out = res.to_dict()
+        out["force"] = res.force_max if res.ok else None
+        out["wall_time_s"] = time.perf_counter() - clock
+    out["base_velocity"] = v_along
+    if path is not None:
+        atomic.write_json(path, out)
+    return {**out, "cached": False}
+
+
+# --------------------------------------------------------------------------------------------------
 # The campaign worker and the report writer
 # --------------------------------------------------------------------------------------------------
 
@@ -342,7 +414,25 @@ def execute_cell(payload: dict[str, Any], cell: CellSpec) -> dict[str, Any]:
         "largest_force": force,
         "open_loop": None,
         "ratio": None,
+        "push_limit": None,
+        "force_ratio": None,
     }
+    if cell.push_limit:
+        push = scenario.data["pushes"][0]
+        cache = Path(payload["out"]).parent.parent / "push_limits"
+        entry["push_limit"] = cell_push_limit(
+            Robot(scenario.robot_config),
+            scenario.controller_config,
+            direction=cell.direction,
+            duration=cell.duration,
+            height=float(push["height"]),
+            profile=str(push.get("profile", "constant")),
+            speed=cell.speed,
+            cache=cache,
+        )
+        f_lim = entry["push_limit"].get("force")
+        if force is not None and f_lim is not None and f_lim > 0.0:
+            entry["force_ratio"] = force / f_lim
     if force is not None:
         ol = open_loop_push(scenario, backend, peak_window=cell.peak_window)
         entry["open_loop"] = ol

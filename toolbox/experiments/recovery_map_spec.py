@@ -86,6 +86,12 @@ class RecoveryMapSpec(_Strict):
     viability_model: str = Field(
         default="exact", description="Model of the viability limit (toolbox.viability)."
     )
+    push_limit: bool = Field(
+        default=True,
+        description="Also compute the push-inclusive limit F_lim of each cell's push "
+        "(toolbox.viability.push, one optimal control problem per push shape, cached in "
+        "<out>/push_limits/) and the force ratio F* / F_lim.",
+    )
     search: SearchSpec = Field(default_factory=SearchSpec)
 
     @model_validator(mode="after")
@@ -113,4 +119,5 @@ class CellSpec(_Strict):
     peak_window: float = Field(ge=0.0)
     viability_model: str = "exact"
     viability_intervals: int | None = None
+    push_limit: bool = True
     search: SearchSpec = Field(default_factory=SearchSpec)

@@ -1,6 +1,7 @@
 """The recovery-map report: per cell (push duration × direction × speed), the controller variants side
-by side: largest recovered force, tilt rate at the push end (open loop), viability limit, recovery ratio,
-touchdown rate of the recovered run.
+by side: largest recovered force F*, the push-inclusive limit F_lim and the force ratio F* / F_lim, the
+tilt rate at the push end (open loop), viability limit, short-push (open-loop) recovery ratio, touchdown
+rate of the recovered run.
 
 Input: the campaign summaries whose ``recovery_map`` entry
 :func:`toolbox.experiments.recovery_map.execute_cell` wrote. Output: Markdown (referring to
@@ -47,6 +48,16 @@ def _ratio(e: dict[str, Any], key: str = "ratio") -> float | None:
     return r.get(key)
 
 
+def _f_lim(e: dict[str, Any]) -> float | None:
+    return (e.get("push_limit") or {}).get("force")
+
+
+def _stats(values: list[float]) -> tuple[str, str, str]:
+    if not values:
+        return "—", "—", "—"
+    return _fmt(float(np.median(values))), _fmt(min(values)), _fmt(max(values))
+
+
 def recovery_map_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> tuple[str, bytes]:
     """Markdown and PNG of a recovery map (see the module docstring)."""
     rows = [s for s in summaries if s.get("recovery_map")]
@@ -69,37 +80,48 @@ def recovery_map_report(summaries: list[dict[str, Any]], scenario: dict[str, Any
         "the wheels holding the pre-push velocity and the upper body held: ψ̇_end), the viability limit "
         "at that push-end state (the largest ψ̇ the robot could recover from at the push-end ψ and base "
         "motion, exact model with the configured limits: ψ̇_max) and the **recovery ratio** "
-        "ψ̇_end / ψ̇_max (1: the controller recovers everything the robot could). ψ̇_i: the largest "
-        "touchdown rate of the recovered run at F*.",
+        "ψ̇_end / ψ̇_max. That **short-push ratio** is an open-loop measure: it judges the state the push "
+        "leaves when nothing reacts, so it is valid only for pushes short enough that no controller acts "
+        "during them (for longer pushes a controller that acts early reaches ratios above 1). The "
+        "**force ratio** F* / F_lim compares forces of the same push instead: F_lim is the largest push "
+        "of that shape (direction, duration, height, profile, from the same start) that *some* admissible "
+        "control survives, computed by optimal control over the push and the recovery on the exact model "
+        "with the same limits (`toolbox.viability.push`; 1: the controller survives everything the robot "
+        "could). ψ̇_i: the largest touchdown rate of the recovered run at F*.",
         "",
         "## Side by side",
         "",
     ]
-    head = "| cell | " + " | ".join(f"{v}: F* [N] | {v}: ratio | {v}: ψ̇_i [rad/s]" for v in variants) + " |"
-    lines += [head, "| --- |" + " --- | --- | --- |" * len(variants)]
+    head = "| cell | F_lim [N] | " + " | ".join(
+        f"{v}: F* [N] | {v}: F*/F_lim | {v}: short-push ratio | {v}: ψ̇_i [rad/s]" for v in variants
+    )
+    lines += [head + " |", "| --- | --- |" + " --- | --- | --- | --- |" * len(variants)]
     for key in keys:
-        cells = []
+        lims = {_fmt(_f_lim(s["recovery_map"]), 1) for s in by_cell[key].values()}
+        cells = [" / ".join(sorted(lims))]
         for v in variants:
             s = by_cell[key].get(v)
             e = s["recovery_map"] if s else {}
             cells += [
                 _fmt(e.get("largest_force"), 1),
+                _fmt(e.get("force_ratio") if e else None),
                 _fmt(_ratio(e) if e else None),
                 _fmt(_touchdown(s) if s and e.get("largest_force") is not None else None),
             ]
         lines.append(f"| {_label(key)} | " + " | ".join(cells) + " |")
     lines += ["", "## Per variant", ""]
     lines += [
-        "| variant | cells | median ratio | min ratio | max ratio | median ratio at the ψ̇ peak |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| variant | cells | force ratio: median | min | max | short-push ratio: median | min | max | "
+        "median short-push ratio at the ψ̇ peak |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for v in variants:
         es = [s["recovery_map"] for s in rows if _variant(s) == v]
+        fr = [r for r in (e.get("force_ratio") for e in es) if r is not None]
         rs = [r for r in (_ratio(e) for e in es) if r is not None]
         rp = [r for r in (_ratio(e, "ratio_peak") for e in es) if r is not None]
         lines.append(
-            f"| {v} | {len(es)} | {_fmt(float(np.median(rs)) if rs else None)} | "
-            f"{_fmt(min(rs) if rs else None)} | {_fmt(max(rs) if rs else None)} | "
+            f"| {v} | {len(es)} | " + " | ".join(_stats(fr)) + " | " + " | ".join(_stats(rs)) + " | "
             f"{_fmt(float(np.median(rp)) if rp else None)} |"
         )
     lines += [
@@ -109,12 +131,14 @@ def recovery_map_report(summaries: list[dict[str, Any]], scenario: dict[str, Any
         "F_fail: the smallest force found not recovered. ψ̇_d: the closed-loop rate at the push end (as the "
         "paper measures it). ψ, v_b: open-loop tilt angle and base velocity towards the pivot at the push "
         "end. Peak: the largest open-loop ψ̇ in the window after the push end, the ψ there, the limit there "
-        "and their ratio.",
+        "and their ratio. F_lim: the push-inclusive limit, t_l: the lift-off time of its optimal control "
+        "(= t_d: it stays on three wheels through the push), ψ̇ at the end of its push.",
         "",
         "| cell | variant | F* [N] | F_fail [N] | trials | ψ̇_d [rad/s] | ψ̇_end [rad/s] | ψ [rad] | "
         "v_b [m/s] | ψ̇_max [rad/s] | ratio | peak ψ̇ [rad/s] | ψ at peak [rad] | ψ̇_max at peak | "
-        "ratio at peak | ψ̇_i [rad/s] |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "ratio at peak | ψ̇_i [rad/s] | F_lim [N] | F*/F_lim | t_l [s] | F_lim: push-end ψ̇ [rad/s] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
+        "| --- | --- | --- | --- |",
     ]
     notes: list[str] = []
     for key in keys:
@@ -125,6 +149,7 @@ def recovery_map_report(summaries: list[dict[str, Any]], scenario: dict[str, Any
             e = s["recovery_map"]
             ol = e.get("open_loop") or {}
             r = e.get("ratio") or {}
+            pl = e.get("push_limit") or {}
             search = e["search"]
             recovered_any = e.get("largest_force") is not None
             lines.append(
@@ -135,7 +160,9 @@ def recovery_map_report(summaries: list[dict[str, Any]], scenario: dict[str, Any
                 f"{_fmt(r.get('ratio'))} | {_fmt(ol.get('psi_dot_peak'))} | "
                 f"{_fmt(ol.get('psi_at_peak'), 3)} | "
                 f"{_fmt(r.get('limit_peak'))} | {_fmt(r.get('ratio_peak'))} | "
-                f"{_fmt(_touchdown(s) if recovered_any else None)} |"
+                f"{_fmt(_touchdown(s) if recovered_any else None)} | {_fmt(_f_lim(e), 1)} | "
+                f"{_fmt(e.get('force_ratio'))} | {_fmt(pl.get('liftoff_time'), 3)} | "
+                f"{_fmt((pl.get('push_end') or {}).get('psi_dot'))} |"
             )
             notes += _notes(_label(key), v, s)
     lines += ["", "## Notes", ""] + (notes or ["- Every search converged on a monotonic bracket."])
@@ -185,6 +212,15 @@ def _notes(label: str, variant: str, s: dict[str, Any]) -> list[str]:
             f"ψ̇_d {s['psi_dot_d']:.2f} rad/s against {ol_rate:.2f} open loop), so the open-loop push-end "
             "state is beyond what it had to recover from."
         )
+    pl = e.get("push_limit")
+    if pl is not None and pl.get("force") is None:
+        out.append(f"{where} no push-inclusive limit: {pl.get('status')!s}.")
+    if e.get("force_ratio") is not None and e["force_ratio"] > 1.0:
+        out.append(
+            f"{where} force ratio {e['force_ratio']:.2f} > 1: the closed loop survives a push above "
+            "F_lim; the limit's restrictions (motion along the tilt direction only, one lift-off and one "
+            "touchdown) exclude what it did, or the limit's solve is not the global optimum."
+        )
     ol = e.get("open_loop") or {}
     if ol.get("fell"):
         out.append(f"{where} open loop, the robot fell within the peak window.")
@@ -198,11 +234,11 @@ def _notes(label: str, variant: str, s: dict[str, Any]) -> list[str]:
 
 
 def _figure(keys: list[tuple], variants: list[str], by_cell: dict) -> bytes:
-    fig, axes = plt.subplots(2, 1, figsize=(max(7.0, 0.55 * len(keys) * max(1, len(variants)) + 2), 7.5))
+    fig, axes = plt.subplots(3, 1, figsize=(max(7.0, 0.55 * len(keys) * max(1, len(variants)) + 2), 10.0))
     x = np.arange(len(keys))
     width = 0.8 / max(1, len(variants))
     for i, v in enumerate(variants):
-        ratio, force = [], []
+        ratio, force, fratio = [], [], []
         for key in keys:
             s = by_cell[key].get(v)
             e = s["recovery_map"] if s else {}
@@ -210,14 +246,25 @@ def _figure(keys: list[tuple], variants: list[str], by_cell: dict) -> bytes:
             ratio.append(np.nan if r is None else r)
             f = e.get("largest_force") if e else None
             force.append(np.nan if f is None else f)
+            fr = e.get("force_ratio") if e else None
+            fratio.append(np.nan if fr is None else fr)
         offset = (i - 0.5 * (len(variants) - 1)) * width
-        axes[0].bar(x + offset, ratio, width, label=v)
-        axes[1].bar(x + offset, force, width, label=v)
-    axes[0].axhline(1.0, color="k", lw=0.8)
-    axes[0].axhline(0.9, color="C3", ls=":", lw=0.8, label="0.90")
-    axes[0].set_ylabel("recovery ratio ψ̇_end / ψ̇_max")
-    axes[1].set_ylabel("largest recovered force F* [N]")
-    axes[1].set_yscale("log")
+        axes[0].bar(x + offset, fratio, width, label=v)
+        axes[1].bar(x + offset, ratio, width, label=v)
+        axes[2].bar(x + offset, force, width, label=v)
+    lim = []
+    for key in keys:
+        vals = [_f_lim(s["recovery_map"]) for s in by_cell[key].values()]
+        vals = [f for f in vals if f is not None]
+        lim.append(max(vals) if vals else np.nan)
+    axes[2].plot(x, lim, "k_", ms=24, mew=2, label="F_lim")
+    for ax in axes[:2]:
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.axhline(0.9, color="C3", ls=":", lw=0.8, label="0.90")
+    axes[0].set_ylabel("force ratio F* / F_lim")
+    axes[1].set_ylabel("short-push ratio ψ̇_end / ψ̇_max")
+    axes[2].set_ylabel("largest recovered force F* [N]")
+    axes[2].set_yscale("log")
     for ax in axes:
         ax.set_xticks(x, [_label(k).replace(", ", "\n") for k in keys], fontsize=6)
         ax.grid(alpha=0.3, axis="y")
