@@ -291,7 +291,6 @@ class _PushProblem:
     N1: int
     N2: int
     nx: int
-    cop: ca.Function  # (X, D, height, gain, F, lambda) -> CoP at the phase-0 nodes
 
 
 @lru_cache(maxsize=8)
@@ -317,7 +316,6 @@ def _push_problem(P: TwoMassParameters, d: float, e_back: float, profile: str, N
     h2 = H_SCALE * w[nx + 2 * N + 2]
     h0, h1 = lam * D / N0, (1 - lam) * D / N1
     f = push_dynamics(P, d)
-    gaps = []
     hs, t0s = [], []
     for i in range(N):
         if i < N0:
@@ -350,8 +348,7 @@ def _push_problem(P: TwoMassParameters, d: float, e_back: float, profile: str, N
     g = ca.vertcat(ca.vec(gaps), ca.vec(g_cop), ca.vec(normal), ca.vec(v_mid))
     J = -Fm / F_SCALE + REGULARISATION * ca.sum2(H * ca.sum1((U / JERK_SCALE) ** 2))
     solver = ca.nlpsol("push_limit", "ipopt", {"x": w, "p": p, "f": J, "g": g}, dict(_IPOPT_OPTIONS))
-    cop_fn = ca.Function("phase0_cop", [w, p], [cop])
-    return _PushProblem(solver, N0, N1, N2, nx, cop_fn)
+    return _PushProblem(solver, N0, N1, N2, nx)
 
 
 def _intervals(duration: float, push_intervals: int | None) -> int:
