@@ -15,8 +15,13 @@ A campaign with a ``recovery_map`` section (see :class:`RecoveryMapSpec`) makes 
    upper-body motion, from :mod:`toolbox.viability`, the exact two-mass model with the configured
    limits): the **recovery ratio** (1 = the controller recovers everything the robot could). For
    long pushes the controller acts during the push, so the open-loop push-end state can lie beyond
-   the viable region and the ratio exceed 1 (the report says so): it is the yardstick of short pushes;
-4. writes the recovered run at the largest force to ``<out>/runs/<cell>__<variant>/`` (summary with a
+   the viable region and the ratio exceed 1 (the report says so): it is the yardstick of short pushes
+   (the report's "short-push ratio");
+4. computes the push-inclusive limit F_lim of the cell's push (:func:`cell_push_limit`,
+   :mod:`toolbox.viability.push`: the largest push of that shape some admissible control survives from
+   the same start; one solve per push shape, cached in ``<out>/push_limits/``) and the **force ratio**
+   F* / F_lim, valid for every duration (``recovery_map.push_limit: false`` skips it);
+5. writes the recovered run at the largest force to ``<out>/runs/<cell>__<variant>/`` (summary with a
    ``recovery_map`` entry, log, plots); resume and the process pool are the campaign's.
 
 Scenario file::
