@@ -166,6 +166,12 @@ def robustness_report(
         if spread:
             top = max(spread)
             lines += ["", f"Largest spread of the rate across bins: **{top[1]}** ({top[0]:.0%})."]
+            plant = [x for x in spread if x[1].startswith("plant.")]
+            if plant and max(plant) != top:
+                worst_plant = max(plant)
+                lines.append(
+                    f"Among the plant's factors (the mismatch): **{worst_plant[1]}** ({worst_plant[0]:.0%})."
+                )
     ranked = sorted(
         (s for s in summaries if not s.get("recovered")),
         key=lambda s: (not s.get("error"), -(s.get("psi_max") or 0.0)),
