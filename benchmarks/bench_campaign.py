@@ -6,7 +6,8 @@ Usage: python benchmarks/bench_campaign.py [--runs 24] [--controller configs/con
 A grid campaign of ``--runs`` pushes from behind (40–70 N half-sines of 0.2 s at 0.9 m, 4 s each) is run
 into a fresh folder once with one worker and once with two. Each worker builds the MPCs once
 (``mpcs_for`` caches them per process and configuration) and reuses them, reset, for every run it is
-given; without ``--plots`` the campaign writes no per-run figure (``campaign.run_plots: false``, as a
+given (the caches are emptied before each measurement, so both pay their set-up); without ``--plots``
+the campaign writes no per-run figure (``campaign.run_plots: false``, as a
 large sampled campaign would). Printed: wall time, runs per minute, the speed-up from 1 to 2 workers,
 and the set-up share (the first run of a worker against the others). Targets: ≥ 60 runs/min on 2
 workers, ≥ 1.8× from 1 to 2 (on a 2-core machine that nothing else loads).
@@ -48,6 +49,17 @@ def _campaign_file(folder: Path, runs: int, controller: Path, plots: bool) -> Pa
     return path
 
 
+def _forget_caches() -> None:
+    """Empty the per-process caches (condensed MPCs, reduced-plant Functions, parsed YAML)."""
+    import toolbox.experiments.scenario as scenario
+    import toolbox.model.config as config
+    import toolbox.plants.reduced as reduced
+
+    scenario._MPC_CACHE.clear()
+    reduced._FUNCTIONS.clear()
+    config._PARSED.clear()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=24, help="runs per campaign (default 24)")
@@ -61,6 +73,7 @@ def main() -> None:
         sc = load_scenario(path)
         rates = {}
         for workers in (1, 2):
+            _forget_caches()  # each measurement pays its set-up (a forked worker inherits the parent's)
             out = Path(tmp) / f"out{workers}"
             t0 = time.perf_counter()
             summaries = run_campaign(
