@@ -14,6 +14,7 @@ path), the median full step (state in → plan out) of the default build and of
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import time
 from pathlib import Path
@@ -47,6 +48,8 @@ def variant(base: ControllerConfig, change: dict) -> ControllerConfig:
             d["tilt"]["weights"]["jerk"] = v
         else:
             d[k] = v
+    # the control period must divide T: the largest one not above the base config's
+    d["resolve_period"] = d["sampling_period"] / math.ceil(d["sampling_period"] / d["resolve_period"] - 1e-9)
     return ControllerConfig.model_validate(d)
 
 

@@ -75,7 +75,7 @@ def test_bad_input_exits_non_zero_with_one_line(capsys, extra, state, needle):
 
 def test_sampling_period_near_critical_is_refused(capsys, tmp_path):
     ctrl = yaml.safe_load(CONTROLLER_YAML.read_text())
-    ctrl["sampling_period"] = 0.63
+    ctrl["sampling_period"] = 0.64  # 32 control periods of 0.02 s
     path = tmp_path / "near_crit.yaml"
     path.write_text(yaml.safe_dump(ctrl))
     rc = main(

@@ -93,7 +93,7 @@ def test_unwritable_folder_is_refused(capsys, tmp_path):
 def test_sampling_period_near_critical_is_refused(capsys, tmp_path):
     out = tmp_path / "out"
     _assert_one_line_error(
-        capsys, _export_cli(out, _controller_yaml(tmp_path, sampling_period=0.63)), "T_crit"
+        capsys, _export_cli(out, _controller_yaml(tmp_path, sampling_period=0.64)), "T_crit"
     )
     assert not out.exists()
 

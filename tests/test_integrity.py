@@ -21,6 +21,7 @@ import sys
 import textwrap
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import yaml
@@ -198,16 +199,67 @@ YAML_CASES = [
         "no '__'",
     ),
     ("empty-file", "scenario", b"", "top level must be a mapping"),
+    (
+        "resolve-not-dividing",
+        "controller",
+        _with(CONTROLLER, "resolve_period", 0.03),
+        "resolve_period = 0.03 s must divide sampling_period",
+    ),
+    (
+        "override-resolve-not-dividing",
+        "scenario",
+        _with(SCENARIO, "controller_overrides", {"resolve_period": 0.015}),
+        "must divide sampling_period",
+    ),
+    (
+        "upper-body-below-base",
+        "robot",
+        _with(ROBOT, "upper_body.com_height", 0.1),
+        "upper_body.com_height = 0.1 m must be > base.com_height",
+    ),
+    ("wheels-overlap", "robot", _with(ROBOT, "wheels.radius", 0.2), "wheels.radius = 0.2 m must be <"),
+    ("height-negative", "robot", _with(ROBOT, "base.com_height", -0.1), "base.com_height"),
+    ("mass-zero", "robot", _with(ROBOT, "upper_body.mass", 0.0), "upper_body.mass"),
+    (
+        "duration-below-period",
+        "scenario",
+        {**SCENARIO, "pushes": [], "duration": 0.001},
+        "field 'duration': 0.001 s is shorter than one control period",
+    ),
+    (
+        "grid-duration-below-period",
+        "scenario",
+        _with({**SCENARIO, "pushes": []}, "campaign", {"grid": {"duration": [0.2, 0.001]}}),
+        "campaign run 'grid_duration0.001'",
+    ),
+    (
+        "period-near-critical",
+        "scenario",
+        _with(SCENARIO, "controller_overrides", {"sampling_period": 0.64}),
+        "T_crit",
+    ),
+    (
+        "tilt-ill-conditioned",
+        "scenario",
+        _with(SCENARIO, "controller_overrides", {"horizon": 40}),
+        "horizon = 40, sampling_period = 0.1 s make the tilt matrix of (16) ill-conditioned",
+    ),
 ]
 
 
-@pytest.mark.parametrize("case,kind,content,needle", YAML_CASES, ids=[c[0] for c in YAML_CASES])
-def test_bad_file_is_exit_2_and_one_line_naming_the_field(tmp_path, capsys, case, kind, content, needle):
-    path = tmp_path / f"{case}.yaml"
+def write_case_file(folder: Path, case: str, content: dict | bytes) -> Path:
+    """The file of a :data:`YAML_CASES` row in ``folder`` (YAML of the dict, or the raw bytes)."""
+    path = folder / f"{case}.yaml"
     if isinstance(content, bytes):
         path.write_bytes(content)
     else:
         path.write_text(yaml.safe_dump(content))
+    return path
+
+
+@pytest.mark.parametrize("case,kind,content,needle", YAML_CASES, ids=[c[0] for c in YAML_CASES])
+def test_bad_file_is_exit_2_and_one_line_naming_the_field(tmp_path, capsys, case, kind, content, needle):
+    path = write_case_file(tmp_path, case, content)
     rc = main(["validate", str(path)])
     out, err = capsys.readouterr()
     assert rc == 2 and out == "", (out, err)
@@ -302,7 +354,32 @@ CLI_CASES = [
     ("workers-not-int", ["run", "$SCENARIO", "--workers", "abc"], "argument --workers: invalid int value"),
     ("backend-choice", ["run", "$SCENARIO", "--backend", "gazebo"], "argument --backend: invalid choice"),
     ("missing-argument", ["compare"], "compare: the following arguments are required: scenario"),
+    ("workers-single-run", ["run", "$SCENARIO", "--workers", "2"], "--workers applies to a campaign"),
+    ("dask-single-run", ["run", "$SCENARIO", "--dask", "tcp://127.0.0.1:1"], "--dask applies to a campaign"),
+    (
+        "viability-out-a-file",
+        [
+            "viability",
+            "--robot",
+            str(ROBOT_YAML),
+            "--controller",
+            str(CONTROLLER_YAML),
+            "--psi-grid",
+            "0:0.1:3",
+            "--out",
+            "$SCENARIO",
+        ],
+        "--out",
+    ),
 ]
+
+
+def cli_argv(folder: Path, argv: list[str]) -> list[str]:
+    """The command line of a :data:`CLI_CASES` row: ``$SCENARIO`` is a valid scenario written in
+    ``folder``, ``$TMP`` the folder itself."""
+    scenario = folder / "s.yaml"
+    scenario.write_text(yaml.safe_dump(SCENARIO))
+    return [a.replace("$SCENARIO", str(scenario)).replace("$TMP", str(folder)) for a in argv]
 
 
 @pytest.mark.parametrize("case,argv,needle", CLI_CASES, ids=[c[0] for c in CLI_CASES])
@@ -313,10 +390,7 @@ def test_bad_option_is_exit_2_and_one_line_naming_it(tmp_path, capsys, monkeypat
         raise AssertionError("simulated although the input is invalid")
 
     monkeypatch.setattr(runner, "run_scenario", never)
-    scenario = tmp_path / "s.yaml"
-    scenario.write_text(yaml.safe_dump(SCENARIO))
-    argv = [a.replace("$SCENARIO", str(scenario)).replace("$TMP", str(tmp_path)) for a in argv]
-    rc = main(argv)
+    rc = main(cli_argv(tmp_path, argv))
     out, err = capsys.readouterr()
     assert rc == 2 and err.startswith("toolbox: error: ") and err.count("\n") == 1, (out, err)
     assert needle in err, err
@@ -645,3 +719,54 @@ def test_a_summary_with_non_finite_numbers_is_written_as_json_nulls():
         "states": [{"t": None}],
         "ok": 1,
     }
+
+
+def test_a_control_period_that_is_not_whole_physics_steps_is_refused_before_simulating():
+    """PyBullet rounds each control period to whole physics steps (timestep): 0.0125 s at 1 ms would
+    simulate 12 ms per period. A plant without a fixed step (the reduced one) takes any period."""
+    from toolbox.experiments.runner import _check_physics_step
+
+    fixed = SimpleNamespace(config=SimpleNamespace(timestep=0.001))
+    with pytest.raises(ConfigError, match=r"resolve_period = 0.0125 s must be a whole number.*12.5 steps"):
+        _check_physics_step(fixed, 0.0125)
+    _check_physics_step(fixed, 0.02)  # 20 steps (0.02 / 0.001 = 20.000000000000004)
+    _check_physics_step(SimpleNamespace(config=SimpleNamespace(internal_step=0.001)), 0.0125)
+
+
+def test_the_resume_key_covers_the_code_and_the_region_files(tmp_path, monkeypatch):
+    """The key changes when any file of the package changes (not only the version string) and when a
+    region file the controller names is regenerated; it stays the same otherwise."""
+    from toolbox.experiments import provenance
+    from toolbox.experiments.campaign import RunSpec, resume_key
+    from toolbox.experiments.scenario import parse_scenario
+
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    (package / "a.py").write_text("x = 1\n")
+    (package / "sub" / "b.c.in").write_text("int f(void);\n")
+    monkeypatch.setattr(provenance, "PACKAGE", package)
+    provenance.code_fingerprint.cache_clear()
+    run = RunSpec(name="r")
+    scenario_path = tmp_path / "s.yaml"
+    scenario_path.write_text(yaml.safe_dump(SCENARIO))
+    sc = parse_scenario(SCENARIO, scenario_path)
+    keys = [resume_key(run, SCENARIO, "reduced", sc)]
+    provenance.code_fingerprint.cache_clear()
+    keys.append(resume_key(run, SCENARIO, "reduced", sc))  # nothing changed
+    (package / "sub" / "b.c.in").write_text("int f(void); /* edited */\n")  # a template, not a .py
+    provenance.code_fingerprint.cache_clear()
+    keys.append(resume_key(run, SCENARIO, "reduced", sc))
+    assert keys[0] == keys[1] != keys[2]
+    # a region file named by the controller: its content is in the key
+    region = tmp_path / "front.json"
+    region.write_text('{"v": 1}')
+    fake = SimpleNamespace(
+        robot_config=sc.robot_config,
+        controller_config=SimpleNamespace(
+            supervisor=SimpleNamespace(fallen_region={"front": str(region)}), model_dump=lambda **k: {}
+        ),
+    )
+    before = resume_key(run, SCENARIO, "reduced", fake)
+    region.write_text('{"v": 2}')
+    assert resume_key(run, SCENARIO, "reduced", fake) != before
+    provenance.code_fingerprint.cache_clear()

@@ -156,6 +156,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             if given:
                 raise ToolboxError(f"{flag} applies to a single run, not to a campaign")
         return _run_campaign(scenario, out, args)
+    for flag, given in (("--workers", args.workers is not None), ("--dask", args.dask)):
+        if given:
+            raise ToolboxError(f"{flag} applies to a campaign, not to a single run (the scenario has none)")
     backend = args.backend or scenario.spec.backend
     plant_options = {}
     if args.gui:
@@ -415,6 +418,8 @@ def cmd_viability(args: argparse.Namespace) -> int:
         return 0 if res.ok else 1
 
     grid = parse_grid(args.psi_grid)
+    out_dir = Path(args.out) if args.out else Path("reports") / "viability"
+    _check_writable(out_dir)  # before the grid's optimisations (minutes), not after
 
     def progress(i, res) -> None:
         if not args.json:
@@ -429,7 +434,6 @@ def cmd_viability(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     region = viability_region(robot, args.axis, limits, grid, progress=progress, **kw)
     wall = time.perf_counter() - t0
-    out_dir = Path(args.out) if args.out else Path("reports") / "viability"
     from toolbox import atomic
     from toolbox.reports.viability_plot import plot_region
 

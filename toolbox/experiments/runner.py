@@ -57,9 +57,9 @@ from toolbox import atomic
 from toolbox.control.controller import Controller, MpcSet
 from toolbox.control.recovery_bound import actuated_outer_bound, passive_bound
 from toolbox.control.supervisor import STATES
-from toolbox.exceptions import ToolboxError
+from toolbox.exceptions import ConfigError, ToolboxError
 from toolbox.experiments.scenario import Scenario
-from toolbox.model.config import AXIS_NAMES
+from toolbox.model.config import AXIS_NAMES, PERIOD_RATIO_TOLERANCE
 from toolbox.model.robot import Robot
 from toolbox.mpc.plan import FALLBACKS
 from toolbox.mpc.state import References
@@ -77,6 +77,21 @@ class RunResult:
     summary: dict[str, Any]
     log: dict[str, np.ndarray]
     fine_log: dict[str, np.ndarray] | None = None
+
+
+def _check_physics_step(plant: Any, dt: float) -> None:
+    """A plant with a fixed physics step (PyBullet's ``config.timestep``) rounds each control period to
+    whole steps: refuse a control period that is not a whole number of them (0.0125 s at 1 ms would
+    simulate 12 ms per period, the plant's clock drifting 4 % behind the controller's)."""
+    step = getattr(getattr(plant, "config", None), "timestep", None)
+    if step is None:
+        return
+    ratio = dt / step
+    if abs(ratio - round(ratio)) > PERIOD_RATIO_TOLERANCE * ratio:
+        raise ConfigError(
+            f"resolve_period = {dt} s must be a whole number of the plant's physics steps (timestep = "
+            f"{step} s), got {ratio:.6g} steps"
+        )
 
 
 def run_scenario(
@@ -110,6 +125,7 @@ def run_scenario(
     n = int(round(spec.duration / dt))
     plant = make_plant(backend, robot, **(plant_options or {}))
     try:  # the plant is closed (its simulator released) whatever happens in the loop
+        _check_physics_step(plant, dt)
         plant.reset(base_velocity=np.array(spec.initial.base_velocity, float), yaw=spec.initial.yaw)
         log = _Log(n + 1)
         fine = _FineLog(n * fine_substeps + 1) if fine_substeps > 1 else None

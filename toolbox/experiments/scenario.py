@@ -28,9 +28,11 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError, model_validator
 
-from toolbox.exceptions import ConfigError
+from toolbox.exceptions import ConfigError, ModelError
 from toolbox.experiments.campaign_spec import CampaignSpec
 from toolbox.model.config import (
+    AXIS_NAMES,
+    PERIOD_RATIO_TOLERANCE,
     ControllerConfig,
     RobotConfig,
     _format_validation_error,
@@ -39,6 +41,8 @@ from toolbox.model.config import (
     read_yaml,
     validate_strict,
 )
+from toolbox.model.prediction import check_sampling_period, tilt_prediction
+from toolbox.model.robot import Robot
 from toolbox.model.strict import Strict as _Strict
 from toolbox.plants.base import Push
 from toolbox.plants.registry import plant_names
@@ -139,7 +143,39 @@ def parse_scenario(data: dict[str, Any], path: Path) -> Scenario:
     ctrl_data = deep_merge(read_yaml(ctrl_path), spec.controller_overrides)
     where = f"{ctrl_path} with the overrides of {source}" if spec.controller_overrides else str(ctrl_path)
     controller_config = parse_controller(ctrl_data, where)
+    if spec.duration < controller_config.resolve_period * (1 - PERIOD_RATIO_TOLERANCE):
+        raise ConfigError(
+            f"{source}: field 'duration': {spec.duration} s is shorter than one control period "
+            f"(resolve_period = {controller_config.resolve_period} s of {where}); it must be ≥ that period"
+        )
+    check_mpc_design(robot_config, controller_config, where)
     return Scenario(spec, path, robot_config, controller_config, data)
+
+
+def check_mpc_design(robot_config: RobotConfig, ctrl: ControllerConfig, where: str) -> None:
+    """Refuse, at load time, the designs the tilt MPC would refuse when it is built, where that can be
+    decided cheaply (milliseconds, no QP condensed): a sampling period within 5 % of T_crit (18), and,
+    for the linear tilt model, a tilt matrix of (16) whose condition number exceeds
+    ``solver.max_condition_number`` or :data:`~toolbox.model.prediction.TILT_CONDITION_LIMIT` on any
+    axis. Without the supervisor no tilt MPC is built and nothing is checked. The QP Hessian's own limit
+    (:data:`~toolbox.qp.definition.HESSIAN_CONDITION_LIMIT`) needs the condensed QP (seconds to tens
+    of seconds) and is left to the build. ConfigError names ``where`` (the controller config)."""
+    if not ctrl.supervisor.enabled:
+        return
+    robot = Robot(robot_config)
+    try:
+        check_sampling_period(robot.params, ctrl.sampling_period)
+        if ctrl.tilt.model == "linear":
+            for axis in AXIS_NAMES:
+                tilt_prediction(
+                    robot.params,
+                    robot.axis(axis).d,
+                    ctrl.horizon,
+                    ctrl.sampling_period,
+                    ctrl.solver.max_condition_number,
+                )
+    except ModelError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 def load_scenario(path: str | Path) -> Scenario:

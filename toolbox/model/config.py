@@ -33,6 +33,9 @@ AXIS_NAMES: tuple[str, ...] = ("front", "left", "right")
 """Names of the three tilt axes (edges of the support triangle)."""
 
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+PERIOD_RATIO_TOLERANCE = 1e-6
+"""Relative tolerance of "a period divides another": ``|T/t − round(T/t)| ≤ 1e-6·T/t`` (0.3/0.02 is
+14.999999999999998 in double precision)."""
 NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
 
@@ -143,6 +146,21 @@ class RobotConfig(_Strict):
         edges = {frozenset(a.wheels) for a in self.tilt_axes.values()}
         if len(edges) != 3:
             raise ValueError("tilt_axes must be the three distinct edges of the support triangle")
+        if self.upper_body.com_height <= self.base.com_height:
+            raise ValueError(
+                f"upper_body.com_height = {self.upper_body.com_height} m must be > base.com_height = "
+                f"{self.base.com_height} m: the upper body stands on the mobile base"
+            )
+        names = list(pos)
+        closest = min(
+            (math.dist(pos[a], pos[b]), a, b) for i, a in enumerate(names) for b in names[i + 1 :]
+        )
+        if 2.0 * self.wheels.radius >= closest[0]:
+            raise ValueError(
+                f"wheels.radius = {self.wheels.radius} m must be < {closest[0] / 2:.4g} m, half the distance "
+                f"between the contact points of wheels '{closest[1]}' and '{closest[2]}': wider wheels "
+                "would overlap"
+            )
         # the base CoM must lie strictly inside the support triangle, else the model makes no sense
         if min(a.d for a in self.tilt_axes.values()) <= self.support_margin:
             raise ValueError("support_margin must be smaller than every tilt axis distance d")
@@ -435,6 +453,14 @@ class ControllerConfig(_Strict):
             raise ValueError(
                 f"resolve_period = {self.resolve_period} s must be ≤ sampling_period = "
                 f"{self.sampling_period} s"
+            )
+        ratio = self.sampling_period / self.resolve_period
+        if abs(ratio - round(ratio)) > PERIOD_RATIO_TOLERANCE * ratio:
+            lower = self.sampling_period / math.ceil(ratio)
+            raise ValueError(
+                f"resolve_period = {self.resolve_period} s must divide sampling_period = "
+                f"{self.sampling_period} s (ratio {ratio:.6g}, not a whole number): the MPC's samples must "
+                f"fall on control periods; e.g. resolve_period = {lower:.6g} s"
             )
         return self
 
