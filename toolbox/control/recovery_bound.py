@@ -166,6 +166,15 @@ def passive_bound(robot: Robot, axis: str, n: int = 158) -> RecoveryBound:
     return RecoveryBound(axis, grid, _energy_table(grid, acc), "passive")
 
 
+def region_path(path: str | Path) -> Path:
+    """Where the region file ``path`` of ``supervisor.fallen_region`` is read from: a relative path from
+    the current directory if it is a file there, else from the project root."""
+    p = Path(path)
+    if not p.is_absolute() and not p.is_file():
+        p = _PROJECT_ROOT / p
+    return p
+
+
 def region_bound(path: str | Path, robot: Robot, config: ControllerConfig, axis: str) -> RecoveryBound:
     """The table of a precomputed viability region file (``toolbox viability``'s JSON) about ``axis``.
 
@@ -174,9 +183,7 @@ def region_bound(path: str | Path, robot: Robot, config: ControllerConfig, axis:
     is missing or the viability package is not installed. A relative ``path`` is taken from the
     current directory, else from the project root.
     """
-    p = Path(path)
-    if not p.is_absolute() and not p.is_file():
-        p = _PROJECT_ROOT / p
+    p = region_path(path)
     if not p.is_file():
         raise ConfigError(f"supervisor.fallen_region.{axis}: {path}: region file not found")
     try:  # a lower stage, present once built

@@ -21,7 +21,8 @@ Each finished run is written at once to ``<out>/runs/<run name>/`` (summary, log
 last, with the run's resume key, :func:`resume_key`). Re-running the campaign reuses the runs whose
 summary is valid and has the same key, so an interrupted campaign resumes without redoing finished
 runs; the key covers the run, the scenario, the content of the robot and controller configs (after
-overrides), the backend and the toolbox version, so an edited config redoes the runs. The report says
+overrides) and of the region files they name, the backend, the toolbox version and a hash of its code,
+so an edited config or code redoes the runs. The report says
 which runs were reused (``reused`` in ``results.json``). Run names are unique (a grid value -90
 is ``m90``), and a campaign whose names would still collide is refused before anything runs.
 """
@@ -168,20 +169,25 @@ def _check_unique_names(runs: list[tuple[RunSpec, dict[str, Any]]]) -> None:
 
 def resume_key(run: RunSpec, scenario: dict[str, Any], backend: str, resolved: Any = None) -> str:
     """The hash a finished run is reused under: the run's specification, its scenario as written, the
-    backend, the toolbox version and, with ``resolved`` (a parsed
+    backend, the toolbox version and the content hash of its code
+    (:func:`~toolbox.experiments.provenance.code_fingerprint`) and, with ``resolved`` (a parsed
     :class:`~toolbox.experiments.scenario.Scenario`), the content of the robot and controller configs
-    it names (after the overrides), so that editing a config file redoes the runs that use it."""
+    it names (after the overrides) and of the region files they name, so that editing a config file,
+    a region file or the code redoes the runs that use it."""
     from toolbox import __version__
+    from toolbox.experiments.provenance import code_fingerprint, input_files_fingerprint
 
     blob: dict[str, Any] = {
         "run": run.model_dump(mode="json"),
         "scenario": scenario,
         "backend": backend,
         "toolbox": __version__,
+        "code": code_fingerprint(),  # any edit of the package's files, not only a new version string
     }
     if resolved is not None:
         blob["robot_config"] = resolved.robot_config.model_dump(mode="json")
         blob["controller_config"] = resolved.controller_config.model_dump(mode="json")
+        blob["files"] = input_files_fingerprint(resolved)  # region files the configs name
     text = json.dumps(blob, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -429,7 +435,7 @@ def _reuse_note(summaries: list[dict[str, Any]]) -> str:
     names = ", ".join(f"`{n}`" for n in reused)
     return (
         f"\n{len(reused)} of {len(summaries)} runs reused from a previous invocation (same resume key: run, "
-        f"scenario, resolved robot and controller configs, backend, toolbox version): {names}.\n"
+        f"scenario, resolved robot and controller configs, backend, toolbox version and code): {names}.\n"
     )
 
 
