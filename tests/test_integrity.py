@@ -218,6 +218,12 @@ YAML_CASES = [
         "upper_body.com_height = 0.1 m must be > base.com_height",
     ),
     ("wheels-overlap", "robot", _with(ROBOT, "wheels.radius", 0.2), "wheels.radius = 0.2 m must be <"),
+    (
+        "reach-beyond-body",
+        "robot",
+        _with(ROBOT, "limits.upper_body_reach", [1e300, 0.06]),
+        "limits.upper_body_reach.0 = 1e+300 m must be <",
+    ),
     ("height-negative", "robot", _with(ROBOT, "base.com_height", -0.1), "base.com_height"),
     ("mass-zero", "robot", _with(ROBOT, "upper_body.mass", 0.0), "upper_body.mass"),
     (
@@ -231,6 +237,32 @@ YAML_CASES = [
         "scenario",
         _with({**SCENARIO, "pushes": []}, "campaign", {"grid": {"duration": [0.2, 0.001]}}),
         "campaign run 'grid_duration0.001'",
+    ),
+    (
+        "calibrate-missing-push",
+        "scenario",
+        _with(SCENARIO, "campaign", {"runs": [{"name": "a", "calibrate": {"target": 0.3, "push": 3}}]}),
+        "campaign run 'a': calibrate.push = 3: the scenario has 1 push(es)",
+    ),
+    (
+        "calibrate-zero-force",
+        "scenario",
+        _with(
+            _with(SCENARIO, "pushes.0.force", [0.0, 0.0, 0.0]),
+            "campaign",
+            {"runs": [{"name": "a", "calibrate": {"target": 0.3}}]},
+        ),
+        "calibrate.push = 0: the push force must give a direction",
+    ),
+    (
+        "region-file-missing",
+        "scenario",
+        _with(
+            SCENARIO,
+            "controller_overrides",
+            {"supervisor": {"fallen_criterion": "region", "fallen_region": {"front": "/nonexistent/f.json"}}},
+        ),
+        "supervisor.fallen_region.front: /nonexistent/f.json: region file not found",
     ),
     (
         "period-near-critical",

@@ -304,6 +304,8 @@ def resolve_runs(runs: list[tuple[RunSpec, dict[str, Any]]], path: Path) -> list
     for run, data in runs:
         try:
             resolved.append(parse_scenario(data, path))
+            if run.calibrate is not None:  # the push it searches exists and has a direction
+                with_push_force(data, run.calibrate.push, run.calibrate.force_max, None)
         except ConfigError as exc:
             raise ConfigError(f"campaign run '{run.name}': {exc}") from None
     return resolved

@@ -28,6 +28,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError, model_validator
 
+from toolbox.control.recovery_bound import region_bound
 from toolbox.exceptions import ConfigError, ModelError
 from toolbox.experiments.campaign_spec import CampaignSpec
 from toolbox.model.config import (
@@ -159,11 +160,15 @@ def check_mpc_design(robot_config: RobotConfig, ctrl: ControllerConfig, where: s
     ``solver.max_condition_number`` or :data:`~toolbox.model.prediction.TILT_CONDITION_LIMIT` on any
     axis. Without the supervisor no tilt MPC is built and nothing is checked. The QP Hessian's own limit
     (:data:`~toolbox.qp.definition.HESSIAN_CONDITION_LIMIT`) needs the condensed QP (seconds to tens
-    of seconds) and is left to the build. ConfigError names ``where`` (the controller config)."""
+    of seconds) and is left to the build. The region files of ``supervisor.fallen_region`` are read and
+    checked against the robot and limits as the controller will. ConfigError names ``where`` (the
+    controller config)."""
     if not ctrl.supervisor.enabled:
         return
     robot = Robot(robot_config)
     try:
+        for axis, region in (ctrl.supervisor.fallen_region or {}).items():
+            region_bound(region, robot, ctrl, axis)  # exists, is a region of this robot and axis (ms)
         check_sampling_period(robot.params, ctrl.sampling_period)
         if ctrl.tilt.model == "linear":
             for axis in AXIS_NAMES:
@@ -174,7 +179,7 @@ def check_mpc_design(robot_config: RobotConfig, ctrl: ControllerConfig, where: s
                     ctrl.sampling_period,
                     ctrl.solver.max_condition_number,
                 )
-    except ModelError as exc:
+    except (ModelError, ConfigError) as exc:
         raise ConfigError(f"{where}: {exc}") from None
 
 

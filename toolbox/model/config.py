@@ -151,6 +151,14 @@ class RobotConfig(_Strict):
                 f"upper_body.com_height = {self.upper_body.com_height} m must be > base.com_height = "
                 f"{self.base.com_height} m: the upper body stands on the mobile base"
             )
+        lever = self.upper_body.com_height - self.base.com_height
+        for i, k in enumerate(self.limits.upper_body_reach):
+            if k >= lever:
+                raise ValueError(
+                    f"limits.upper_body_reach.{i} = {k} m must be < upper_body.com_height − base.com_height "
+                    f"= {lever:.4g} m: the upper-body CoM cannot move further from the base CoM than it is "
+                    "high above it"
+                )
         names = list(pos)
         closest = min(
             (math.dist(pos[a], pos[b]), a, b) for i, a in enumerate(names) for b in names[i + 1 :]
