@@ -9,6 +9,13 @@ trajectories and on the objective evaluated from the QP definition itself; the g
 precision (tilt matrix of (16) with condition number above ``TILT_CONDITION_LIMIT``) must be refused with
 a one-line :class:`~toolbox.exceptions.ModelError` that names the limit.
 
+Every plan is also certified optimal from the QP data alone (:mod:`toolbox.qp.certificate`: primal
+feasibility, multipliers fitted by non-negative least squares on the active set, complementarity and the
+objective gap to the Lagrange dual bound, tolerances stated there), whatever the reference solvers say;
+where clarabel and qpOASES both fail, the certificate alone decides ('certified'). The landing MPC is
+solved from a state in which the upper body moves with the base (see ``LANDING_STATE``), feasible at
+every swept horizon.
+
 Tolerances: predicted ψ 1e-4 rad, ψ̇ 1e-3 rad/s, objective 1e-6 relative for the identity form; ten
 times looser for the general-Hessian form, the less accurate of the two at the ill-conditioned corner
 (N = 32, T = 0.1 s, tilt jerk weight 1e-6: 6e-4 rad against 9e-6 rad from clarabel's ψ). Measured over
@@ -20,6 +27,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 
 import casadi as ca
 import numpy as np
@@ -33,6 +41,7 @@ from toolbox.model.prediction import TILT_CONDITION_LIMIT
 from toolbox.mpc.sampling import random_state
 from toolbox.mpc.solve_mpc import build_mpc, definition
 from toolbox.mpc.state import MpcState, pack_parameters
+from toolbox.qp.certificate import Certificate, certify_condensed
 
 from .conftest import CONTROLLER_YAML, ROBOT_YAML
 
@@ -53,10 +62,6 @@ accurate than the identity form (N = 32, T = 0.1 s, tilt_angle weight ×1e3, con
 from clarabel's by 1.3e-2 rad/s, the identity form's within 1e-3; at N = 32, T = 0.1 s another weight
 of the sweep gave an objective 1.3e-5 relative above clarabel's). The default build uses the identity
 form there; the general form is taken automatically only when the Cholesky factorisation fails."""
-LANDING_CHECKED_UP_TO = 4.8
-"""Longest landing horizon N·T (s) the slow sweep checks: at (24, 0.3) the hard landing QP of the sweep's
-state is infeasible for qpOASES, clarabel fails numerically and DAQP's answer violates it (fallbacks differ),
-so no independent reference exists there."""
 WORST: dict[tuple[str, str], float] = {}
 """Largest difference to clarabel seen in this session, per (Hessian form, quantity): printed by the
 slow sweeps (``pytest -s``) for the README's figures."""
@@ -68,9 +73,11 @@ FALLING = MpcState(b=np.zeros((2, 3)), c=np.zeros((2, 3)), psi=[0.05, 1.0, 0.0],
 def variant(
     controller: ControllerConfig, N: int, T: float, weight: tuple[str, str] | None = None, factor: float = 1.0
 ) -> ControllerConfig:
-    """The paper controller with horizon N, sampling period T and one weight scaled by ``factor``."""
+    """The paper controller with horizon N, sampling period T and one weight scaled by ``factor``; the
+    resolve period is the largest one not above the paper's that divides T (T = 0.05 s: 0.0167 s)."""
     d = controller.model_dump()
-    d["horizon"], d["sampling_period"], d["resolve_period"] = N, T, min(d["resolve_period"], T)
+    d["horizon"], d["sampling_period"] = N, T
+    d["resolve_period"] = T / math.ceil(T / d["resolve_period"] - 1e-9)
     if weight is not None:
         section, key = weight
         d[section]["weights"][key] *= factor
@@ -80,8 +87,37 @@ def variant(
 def _state(mode: str) -> tuple[MpcState, object]:
     if mode == "tilt":
         return FALLING, None
-    # three wheels: a moving state of the sampler (landing: the state the supervisor hands over)
-    return random_state(np.random.default_rng(5), "tilt" if mode == "landing" else mode)
+    # three wheels: a moving state of the sampler
+    state, refs = random_state(np.random.default_rng(5), "tilt" if mode == "landing" else mode)
+    if mode == "landing":
+        state.c[:, 1:] = state.b[:, 1:]  # see LANDING_STATE
+    return state, refs
+
+
+LANDING_STATE = """The landing MPC is checked from the sampler's state with the upper body moving with the
+base (same velocity and acceleration, offset within reach): the landing forbids any acceleration along the
+tilt axis, so a relative velocity along it drifts the upper body out of its reach at a constant rate and
+the hard landing QP is infeasible beyond some horizon (measured with the sampler's own state: DAQP's
+hard answer at (24, 0.3) violates the reach by 1.7e-2 m, clarabel and qpOASES fail from N = 32 on).
+With the upper body at rest relative to the base every swept landing design is feasible."""
+
+
+def _own_answer(mpc, p: np.ndarray, fallback: str) -> tuple[object, np.ndarray]:
+    """The QP the plan of ``fallback`` came from and the backend's answer to it (``QpResult.x``)."""
+    hard, soft = mpc.backends
+    backend = hard if fallback == "none" else soft
+    return backend.qp, backend.solve(p).x
+
+
+def certified(mpc, p: np.ndarray, fallback: str) -> Certificate:
+    """The optimality certificate (:func:`toolbox.qp.certificate.certify`, default tolerances) of the
+    answer behind a plan; it must hold for the plan to count as verified."""
+    qp, x = _own_answer(mpc, p, fallback)
+    cert = certify_condensed(qp, p, x)
+    for k, v in (("gap", cert.gap), ("gap/tolerance", cert.gap / cert.gap_tolerance)):
+        key = (f"{mpc.hard.hessian}/{fallback}", k)
+        WORST[key] = max(WORST.get(key, -np.inf), v)
+    return cert
 
 
 def check_design(robot, ctrl: ControllerConfig, mode: str, axis: str | None) -> str:
@@ -108,20 +144,27 @@ def check_design(robot, ctrl: ControllerConfig, mode: str, axis: str | None) -> 
         # clarabel itself failed (numerical error on some landing designs): qpOASES, a third,
         # active-set solver, is then the independent reference
         ref = build_mpc(robot, ctrl, mode, axis, "qpoases").solve(state, refs)
-    if ref.fallback not in ("none", "soft"):
-        # neither reference solver answers this design (measured: landing at (32, 0.1), (40, 0.05),
-        # (40, 0.1)):
-        # DAQP's plan cannot be checked against an independent solution here, only that it is finite
-        plan = fast.solve(state, refs)
-        assert all(np.all(np.isfinite(v)) for v in plan.trajectories.values())
-        return "unverified"
-    f_ref = float(objective(ref.decision, p))
-    keys = ("psi", "psi_dot") if mode == "tilt" else ("b_vel", "c_pos")
     checks = [(fast, 1.0)]
     if general.hard.condition_number <= GENERAL_CHECKED_UP_TO:
         checks.append((general, GENERAL_FACTOR))
+    plans = {mpc.hard.hessian: mpc.solve(state, refs) for mpc, _ in checks}
+    for mpc, _ in checks:  # the certificate from the QP data, whatever the reference solvers say
+        plan = plans[mpc.hard.hessian]
+        assert plan.fallback in ("none", "soft"), (mode, mpc.hard.hessian, plan.status)
+        cert = certified(mpc, p, plan.fallback)
+        assert cert.ok, (mpc.hard.hessian, plan.fallback, cert)
+    if ref.fallback not in ("none", "soft"):
+        # neither reference solver answers this design: the certificate alone decides, which proves
+        # DAQP's plan optimal for the hard QP (a soft plan would also need the hard QP's infeasibility
+        # proved, which the certificate does not do)
+        assert all(plan.fallback == "none" for plan in plans.values()), {
+            k: v.status for k, v in plans.items()
+        }
+        return "certified"
+    f_ref = float(objective(ref.decision, p))
+    keys = ("psi", "psi_dot") if mode == "tilt" else ("b_vel", "c_pos")
     for mpc, factor in checks:
-        plan = mpc.solve(state, refs)
+        plan = plans[mpc.hard.hessian]
         assert plan.fallback == ref.fallback, (mode, plan.status, ref.status)
         assert plan.fallback in ("none", "soft"), plan.status
         for k in keys:
@@ -183,24 +226,22 @@ def test_nonlinear_tilt_builds_for_the_designs_of_the_issue(robot, controller):
 def test_full_sweep_of_horizons_and_periods(robot, controller, mode, axis):
     outcomes = {}
     for N, T in itertools.product(HORIZONS, PERIODS):
-        if mode == "landing" and N * T > LANDING_CHECKED_UP_TO:
-            continue
         outcomes[N, T] = check_design(robot, variant(controller, N, T), mode, axis)
+        print(mode, axis, N, T, outcomes[N, T], flush=True)
     print(mode, axis, "refused:", sorted(k for k, v in outcomes.items() if v == "refused"), "worst:", WORST)
+    print(mode, axis, "certified only:", sorted(k for k, v in outcomes.items() if v == "certified"))
     assert outcomes[16, 0.1] == "solved"
-    unverified = sorted(k for k, v in outcomes.items() if v == "unverified")
-    assert all(mode == "landing" and N >= 32 for N, T in unverified), unverified
+    assert all(v in ("solved", "certified", "refused") for v in outcomes.values())
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("mode", list(WEIGHTS))
 @pytest.mark.parametrize("N,T", [(16, 0.1), (32, 0.1), (16, 0.2)])
 def test_full_sweep_of_weights(robot, controller, mode, N, T):
-    if mode == "landing" and (N, T) != (16, 0.1):
-        pytest.skip("landing weights are checked at (16, 0.1) only: elsewhere the reference solvers fail")
     axis = None if mode == "no_tilt" else "front"
     for weight, factor in itertools.product(WEIGHTS[mode], FACTORS):
-        assert check_design(robot, variant(controller, N, T, weight, factor), mode, axis) == "solved"
+        outcome = check_design(robot, variant(controller, N, T, weight, factor), mode, axis)
+        assert outcome in ("solved", "certified"), (weight, factor, outcome)
     print(mode, N, T, "worst:", WORST)
 
 
