@@ -802,3 +802,19 @@ def test_the_resume_key_covers_the_code_and_the_region_files(tmp_path, monkeypat
     region.write_text('{"v": 2}')
     assert resume_key(run, SCENARIO, "reduced", fake) != before
     provenance.code_fingerprint.cache_clear()
+
+
+@pytest.mark.parametrize("T,t", [(0.3, 0.02), (0.1, 0.0125), (0.05, 0.05 / 3), (0.2, 0.02), (0.08, 0.02)])
+def test_periods_that_divide_in_decimal_are_accepted_despite_binary_rounding(T, t):
+    """0.3 / 0.02 is 14.999999999999998 in double precision: still a whole number of control periods."""
+    from toolbox.model.config import parse_controller
+
+    cfg = parse_controller({**CONTROLLER, "sampling_period": T, "resolve_period": t})
+    assert cfg.sampling_period / cfg.resolve_period == pytest.approx(round(T / t), rel=1e-12)
+    with pytest.raises(ConfigError, match=r"must divide sampling_period.*e\.g\. resolve_period = ") as err:
+        parse_controller({**CONTROLLER, "sampling_period": T, "resolve_period": t * 1.01})
+    import re
+
+    suggested = float(re.search(r"e\.g\. resolve_period = ([0-9.e-]+) s", str(err.value)).group(1))
+    assert suggested <= t * 1.01  # the largest dividing period not above the one given: accepted
+    parse_controller({**CONTROLLER, "sampling_period": T, "resolve_period": T / round(T / suggested)})
