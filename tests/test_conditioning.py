@@ -241,6 +241,7 @@ def test_full_sweep_of_weights(robot, controller, mode, N, T):
     axis = None if mode == "no_tilt" else "front"
     for weight, factor in itertools.product(WEIGHTS[mode], FACTORS):
         outcome = check_design(robot, variant(controller, N, T, weight, factor), mode, axis)
+        print(mode, N, T, weight, factor, outcome, flush=True)
         assert outcome in ("solved", "certified"), (weight, factor, outcome)
     print(mode, N, T, "worst:", WORST)
 
