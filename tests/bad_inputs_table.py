@@ -62,7 +62,8 @@ def rows() -> list[tuple[str, str, int, str, bool]]:
             sub.mkdir()
             full = cli_argv(sub, argv)
             rc, msg = _call(full)
-            line = "toolbox " + shlex.join(argv).replace(str(ROOT) + "/", "")
+            shown_argv = [a if len(a) <= 120 else f"{a[:12]}…({len(a)} characters)" for a in argv]
+            line = "toolbox " + shlex.join(shown_argv).replace(str(ROOT) + "/", "")
             msg = msg.replace(str(sub), "$TMP").replace(str(ROOT) + "/", "")
             out.append((case, f"`{_cell(line)}`", rc, msg, needle in msg))
     return out
