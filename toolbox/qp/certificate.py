@@ -22,7 +22,9 @@ Tolerances (stated, scaled to the problem's size and magnitude; ε = 2.2e-16, n 
 
 * feasibility: each side ``violation ≤ primal_tolerance · max(1, |bound|)``, default
   ``primal_tolerance`` 1e-6 (the ``solver.feasibility_check`` the controllers accept);
-* activity threshold: a side is active when its slack is below the same tolerance;
+* activity threshold: a side is active when its slack is below the same tolerance times 1, 1e-2, 1e-4
+  or 1e-6 (:data:`ACTIVITY_SHRINK`): each gives multipliers and a valid dual bound, the smallest gap is
+  kept;
 * gap: ``gap ≤ gap_tolerance · max(1, ρ) + r``, default ``gap_tolerance`` 1e-9, with
   ``ρ = ½ ∇f(x̂)ᵀ H⁻¹ ∇f(x̂) = f(x̂) − min_x f`` the objective's rise above its unconstrained minimum
   (a scale free of constants and of large linear terms: a condensed QP's ``f`` carries the linear term
@@ -46,6 +48,8 @@ from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from scipy.optimize import nnls
 
 EPS = float(np.finfo(float).eps)
+ACTIVITY_SHRINK = (1.0, 1e-2, 1e-4, 1e-6)
+"""The activity thresholds tried, as fractions of the feasibility tolerance (the smallest gap is kept)."""
 
 
 @dataclass(frozen=True)
@@ -118,26 +122,32 @@ def certify(
     worst = float(max(0.0, (-slack_lo / tol_lo).max(initial=0.0), (-slack_up / tol_up).max(initial=0.0)))
     gx = H @ x + q
     f = float(0.5 * x @ H @ x + q @ x)
-    act_up = np.where(slack_up <= tol_up)[0]
-    act_lo = np.where(slack_lo <= tol_lo)[0]
-    # stationarity gx + C_upᵀ λ_u − C_loᵀ λ_l = 0 with λ ≥ 0: NNLS on unit-norm columns
-    cols = np.hstack([C[act_up].T, -C[act_lo].T]) if act_up.size + act_lo.size else np.zeros((n, 0))
-    if cols.shape[1]:
-        norms = np.linalg.norm(cols, axis=0)
-        norms[norms == 0] = 1.0
-        mu, _ = nnls(cols / norms, -gx, maxiter=50 * max(cols.shape))
-        lam = mu / norms
-    else:
-        lam = np.zeros(0)
-    s = gx + cols @ lam
-    lam_up, lam_lo = lam[: act_up.size], lam[act_up.size :]
-    comp = float(lam_up @ slack_up[act_up] + lam_lo @ slack_lo[act_lo])
     try:
         factor = cho_factor(0.5 * (H + H.T))
     except np.linalg.LinAlgError:
-        return _refused("the Hessian is not positive definite", n_active=lam.size)
-    dual_term = 0.5 * float(s @ cho_solve(factor, s))
-    gap = comp + dual_term  # = f − g(λ), summed directly: no cancellation when |f| is large
+        return _refused("the Hessian is not positive definite", n_active=0)
+    # any λ ≥ 0 gives a valid bound: fit it on the sides active at several thresholds (a side whose slack
+    # is within tolerance but that the solver left inactive would otherwise carry a spurious λ·slack)
+    # and keep the smallest gap
+    best = None
+    for shrink in ACTIVITY_SHRINK:
+        act_up = np.where(slack_up <= shrink * tol_up)[0]
+        act_lo = np.where(slack_lo <= shrink * tol_lo)[0]
+        # stationarity gx + C_upᵀ λ_u − C_loᵀ λ_l = 0 with λ ≥ 0: NNLS on unit-norm columns
+        cols = np.hstack([C[act_up].T, -C[act_lo].T]) if act_up.size + act_lo.size else np.zeros((n, 0))
+        if cols.shape[1]:
+            norms = np.linalg.norm(cols, axis=0)
+            norms[norms == 0] = 1.0
+            mu, _ = nnls(cols / norms, -gx, maxiter=50 * max(cols.shape))
+            lam = mu / norms
+        else:
+            lam = np.zeros(0)
+        res = gx + cols @ lam
+        comp_k = float(lam[: act_up.size] @ slack_up[act_up] + lam[act_up.size :] @ slack_lo[act_lo])
+        gap_k = comp_k + 0.5 * float(res @ cho_solve(factor, res))  # = f − g(λ), summed directly
+        if best is None or gap_k < best[0]:
+            best = (gap_k, comp_k, act_up, act_lo, cols, lam, res)
+    gap, comp, act_up, act_lo, cols, lam, s = best
     dual_bound = f - gap
     # scale: the objective's rise above its unconstrained minimum, ½ ∇fᵀ H⁻¹ ∇f (≥ 0, free of any
     # constant or large linear term; ≤ the objective with its constant when that is a sum of squares)
