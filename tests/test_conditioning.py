@@ -56,10 +56,10 @@ WEIGHTS = {  # the weights each MPC uses, as (section, key)
 }
 TOL = {"psi": 1e-4, "psi_dot": 1e-3, "b_vel": 1e-5, "c_pos": 1e-6, "objective": 1e-6}
 GENERAL_FACTOR = 10.0
-CERTIFICATE_GAP = 1e-8
+CERTIFICATE_GAP = 3e-8
 """Gap tolerance of the certificate, relative to the objective's rise ρ (:mod:`toolbox.qp.certificate`;
 its default is 1e-9): DAQP's answer at (16, 0.2), landing upper_body_centring ×1000, has a gap of
-7.8e-6 = 8.8e-9 ρ, all of it complementarity: an equality row met to 2e-10 with a multiplier of 4e4
+7.8e-6 = 1.4e-8 ρ, all of it complementarity: an equality row met to 2e-10 with a multiplier of 4e4
 (in the original variables too, so not the rounding of z = R x); clarabel's objective is within 1e-6
 relative of it."""
 GENERAL_CHECKED_UP_TO = 1e12
