@@ -25,7 +25,8 @@ Each finished run is written at once to ``<out>/runs/<run name>/`` (summary, log
 last, with the run's resume key, :func:`resume_key`). Re-running the campaign reuses the runs whose
 summary is valid and has the same key, so an interrupted campaign resumes without redoing finished
 runs; the key covers the run, the scenario, the content of the robot and controller configs (after
-overrides), the backend and the toolbox version, so an edited config redoes the runs. The report says
+overrides) and of the region files they name, the backend, the toolbox version and a hash of its code,
+so an edited config or code redoes the runs. The report says
 which runs were reused (``reused`` in ``results.json``). A run that raises is a result, not a crash
 (:func:`execute_run_recorded`: ``error.txt``, a summary with ``error``); a worker process that dies is
 found by rerunning alone the runs it had started (:func:`_run_on_pool`). Run names are unique (a grid
@@ -209,23 +210,28 @@ def resume_key(
     run: RunSpec, scenario: dict[str, Any], backend: str, resolved: Any = None, calibration: str | None = None
 ) -> str:
     """The hash a finished run is reused under: the run's specification, its scenario as written, the
-    backend, the toolbox version and, with ``resolved`` (a parsed
+    backend, the toolbox version and the content hash of its code
+    (:func:`~toolbox.experiments.provenance.code_fingerprint`) and, with ``resolved`` (a parsed
     :class:`~toolbox.experiments.scenario.Scenario`), the content of the robot and controller configs
-    it names (after the overrides), so that editing a config file redoes the runs that use it; with
-    ``calibration`` (its :func:`calibration_key`), the content of the calibration's controller too."""
+    it names (after the overrides) and of the region files they name, so that editing a config file,
+    a region file or the code redoes the runs that use it; with ``calibration`` (its
+    :func:`calibration_key`), the content of the calibration's controller too."""
     from toolbox import __version__
+    from toolbox.experiments.provenance import code_fingerprint, input_files_fingerprint
 
     blob: dict[str, Any] = {
         "run": run.model_dump(mode="json"),
         "scenario": scenario,
         "backend": backend,
         "toolbox": __version__,
+        "code": code_fingerprint(),  # any edit of the package's files, not only a new version string
     }
     if calibration is not None:
         blob["calibration"] = calibration
     if resolved is not None:
         blob["robot_config"] = resolved.robot_config.model_dump(mode="json")
         blob["controller_config"] = resolved.controller_config.model_dump(mode="json")
+        blob["files"] = input_files_fingerprint(resolved)  # region files the configs name
     text = json.dumps(blob, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -494,6 +500,8 @@ def resolve_runs(
             if backend is not None and backend in ("reduced", "pybullet"):
                 sc.spec.plant.options(backend)  # e.g. robot overrides the backend cannot take
             resolved.append(sc)
+            if run.calibrate is not None:  # the push it searches exists and has a direction
+                with_push_force(data, run.calibrate.push, run.calibrate.force_max, None)
         except ConfigError as exc:
             raise ConfigError(f"campaign run '{run.name}': {exc}") from None
     return resolved
@@ -800,7 +808,7 @@ def _reuse_note(summaries: list[dict[str, Any]]) -> str:
     names = ", ".join(f"`{n}`" for n in reused)
     return (
         f"\n{len(reused)} of {len(summaries)} runs reused from a previous invocation (same resume key: run, "
-        f"scenario, resolved robot and controller configs, backend, toolbox version): {names}.\n"
+        f"scenario, resolved robot and controller configs, backend, toolbox version and code): {names}.\n"
     )
 
 

@@ -28,10 +28,13 @@ from typing import Annotated, Any
 
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from toolbox.exceptions import ConfigError
+from toolbox.control.recovery_bound import region_bound
+from toolbox.exceptions import ConfigError, ModelError
 from toolbox.experiments.campaign_spec import CampaignSpec
 from toolbox.experiments.plant_spec import PlantSpec
 from toolbox.model.config import (
+    AXIS_NAMES,
+    PERIOD_RATIO_TOLERANCE,
     ControllerConfig,
     RobotConfig,
     _format_validation_error,
@@ -42,6 +45,8 @@ from toolbox.model.config import (
     read_yaml,
     validate_strict,
 )
+from toolbox.model.prediction import check_sampling_period, tilt_prediction
+from toolbox.model.robot import Robot
 from toolbox.model.strict import Strict as _Strict
 from toolbox.plants.base import Push
 from toolbox.plants.registry import plant_names
@@ -173,6 +178,12 @@ def parse_scenario(data: dict[str, Any], path: Path) -> Scenario:
     ctrl_data = deep_merge(read_yaml(ctrl_path), spec.controller_overrides)
     where = f"{ctrl_path} with the overrides of {source}" if spec.controller_overrides else str(ctrl_path)
     controller_config = parse_controller(ctrl_data, where)
+    if spec.duration < controller_config.resolve_period * (1 - PERIOD_RATIO_TOLERANCE):
+        raise ConfigError(
+            f"{source}: field 'duration': {spec.duration} s is shorter than one control period "
+            f"(resolve_period = {controller_config.resolve_period} s of {where}); it must be ≥ that period"
+        )
+    check_mpc_design(robot_config, controller_config, where)
     plant_robot = None
     if spec.plant.robot_overrides:
         plant_data = deep_merge(read_yaml(robot_path), spec.plant.robot_overrides)
@@ -180,6 +191,36 @@ def parse_scenario(data: dict[str, Any], path: Path) -> Scenario:
             plant_data = edge_distances_from_wheels(plant_data)  # moved wheels move the edges
         plant_robot = parse_robot(plant_data, f"{robot_path} with plant.robot_overrides of {source}")
     return Scenario(spec, path, robot_config, controller_config, data, plant_robot)
+
+
+def check_mpc_design(robot_config: RobotConfig, ctrl: ControllerConfig, where: str) -> None:
+    """Refuse, at load time, the designs the tilt MPC would refuse when it is built, where that can be
+    decided cheaply (milliseconds, no QP condensed): a sampling period within 5 % of T_crit (18), and,
+    for the linear tilt model, a tilt matrix of (16) whose condition number exceeds
+    ``solver.max_condition_number`` or :data:`~toolbox.model.prediction.TILT_CONDITION_LIMIT` on any
+    axis. Without the supervisor no tilt MPC is built and nothing is checked. The QP Hessian's own limit
+    (:data:`~toolbox.qp.definition.HESSIAN_CONDITION_LIMIT`) needs the condensed QP (seconds to tens
+    of seconds) and is left to the build. The region files of ``supervisor.fallen_region`` are read and
+    checked against the robot and limits as the controller will. ConfigError names ``where`` (the
+    controller config)."""
+    if not ctrl.supervisor.enabled:
+        return
+    robot = Robot(robot_config)
+    try:
+        for axis, region in (ctrl.supervisor.fallen_region or {}).items():
+            region_bound(region, robot, ctrl, axis)  # exists, is a region of this robot and axis (ms)
+        check_sampling_period(robot.params, ctrl.sampling_period)
+        if ctrl.tilt.model == "linear":
+            for axis in AXIS_NAMES:
+                tilt_prediction(
+                    robot.params,
+                    robot.axis(axis).d,
+                    ctrl.horizon,
+                    ctrl.sampling_period,
+                    ctrl.solver.max_condition_number,
+                )
+    except (ModelError, ConfigError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 def load_scenario(path: str | Path) -> Scenario:
