@@ -118,8 +118,13 @@ def _campaign_file(tmp_path):
 
 def test_random_runs_carry_their_values_and_replay_alone(tmp_path):
     path = _campaign_file(tmp_path)
-    env_cmd = [sys.executable, "-m", "toolbox.cli", "run", str(path), "--no-progress", "--workers", "1"]
-    subprocess.run([*env_cmd, "--out", str(tmp_path / "camp")], check=True, capture_output=True, cwd=ROOT)
+    env_cmd = [sys.executable, "-m", "toolbox.cli", "run", str(path), "--no-progress"]
+    subprocess.run(
+        [*env_cmd, "--workers", "1", "--out", str(tmp_path / "camp")],
+        check=True,
+        capture_output=True,
+        cwd=ROOT,
+    )
     results = {s["run"]: s for s in json.loads((tmp_path / "camp" / "results.json").read_text())}
     assert sorted(results) == ["random_0000", "random_0001", "random_0002"]
     one = results["random_0001"]
