@@ -350,6 +350,27 @@ def _problem(P: TwoMassParameters, d: float, model: str, N: int) -> _Problem:
     return _Problem(solver, N, nx)
 
 
+def actuation_bounds(lbx: np.ndarray, ubx: np.ndarray, limits: ViabilityLimits, N: int) -> None:
+    """Set, in place, the bounds the limits put on the decision vector ``[X (N+1 × 8); U (N × 2); …]``:
+    base velocity, acceleration and the reach box from the second sample on, the base and upper-body
+    jerks (scaled by ``U_SCALE``) where bounded. With an unbounded base jerk the base acceleration can
+    jump at t = 0: it is free there (within its bound), otherwise the first interval would be spent
+    ramping it and the limit would converge as O(h)."""
+    nx = 8 * (N + 1)
+    Xl, Xu = lbx[:nx].reshape(N + 1, 8), ubx[:nx].reshape(N + 1, 8)  # views
+    if limits.base_jerk is None:
+        Xl[0, 4], Xu[0, 4] = -limits.base_acceleration, limits.base_acceleration
+    Xl[1:, 3], Xu[1:, 3] = -limits.base_velocity, limits.base_velocity
+    Xl[1:, 4], Xu[1:, 4] = -limits.base_acceleration, limits.base_acceleration
+    Xl[1:, 5], Xu[1:, 5] = limits.reach
+    if limits.base_jerk is not None:
+        jb = limits.base_jerk / U_SCALE
+        lbx[nx : nx + 2 * N : 2], ubx[nx : nx + 2 * N : 2] = -jb, jb
+    if limits.upper_body_jerk is not None:
+        jk = limits.upper_body_jerk / U_SCALE
+        lbx[nx + 1 : nx + 2 * N : 2], ubx[nx + 1 : nx + 2 * N : 2] = -jk, jk
+
+
 def max_recoverable_rate(
     robot: Robot,
     axis: str,
@@ -419,22 +440,10 @@ def max_recoverable_rate(
     Xl, Xu = lbx[:nx].reshape(N + 1, 8), ubx[:nx].reshape(N + 1, 8)  # views
     Xl[0], Xu[0] = x0, x0
     Xl[0, 1], Xu[0, 1] = -inf, inf  # ψ̇(0): free, maximised
-    # with an unbounded base jerk the base acceleration can jump at t = 0: it is free there (within its
-    # bound), otherwise the first interval would be spent ramping it and the limit would converge as O(h)
-    if limits.base_jerk is None:
-        Xl[0, 4], Xu[0, 4] = -limits.base_acceleration, limits.base_acceleration
+    actuation_bounds(lbx, ubx, limits, N)
     Xl[1:N, 0], Xu[1:N, 0] = 0.0, math.pi / 2
     Xl[N, 0] = Xu[N, 0] = 0.0
     Xl[N, 1] = -limits.psi_dot_impact_limit
-    Xl[1:, 3], Xu[1:, 3] = -limits.base_velocity, limits.base_velocity
-    Xl[1:, 4], Xu[1:, 4] = -limits.base_acceleration, limits.base_acceleration
-    Xl[1:, 5], Xu[1:, 5] = limits.reach
-    if limits.base_jerk is not None:
-        jb = limits.base_jerk / U_SCALE
-        lbx[nx : nx + 2 * N : 2], ubx[nx : nx + 2 * N : 2] = -jb, jb
-    if limits.upper_body_jerk is not None:
-        jk = limits.upper_body_jerk / U_SCALE
-        lbx[nx + 1 : nx + 2 * N : 2], ubx[nx + 1 : nx + 2 * N : 2] = -jk, jk
     lbx[-1], ubx[-1] = min_interval / H_SCALE, max_interval / H_SCALE
     vmax = limits.base_velocity
     lbg = np.r_[np.zeros(9 * N), np.full(N, -vmax)]

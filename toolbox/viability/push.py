@@ -70,6 +70,7 @@ from toolbox.viability.ocp import (
     RK4_STEPS,
     STATE_NAMES,
     U_SCALE,
+    actuation_bounds,
     max_recoverable_rate,
 )
 
@@ -545,20 +546,10 @@ def push_limit(
     lbx, ubx = np.full(nw, -inf), np.full(nw, inf)
     Xl, Xu = lbx[:nx].reshape(N + 1, 8), ubx[:nx].reshape(N + 1, 8)
     Xl[0], Xu[0] = x0, x0
-    if limits.base_jerk is None:  # the base acceleration can jump at t = 0
-        Xl[0, 4], Xu[0, 4] = -limits.base_acceleration, limits.base_acceleration
+    actuation_bounds(lbx, ubx, limits, N)
     Xl[N0 + 1 : N, 0], Xu[N0 + 1 : N, 0] = 0.0, math.pi / 2
     Xl[N, 0] = Xu[N, 0] = 0.0
     Xl[N, 1], Xu[N, 1] = -limits.psi_dot_impact_limit, 0.0
-    Xl[1:, 3], Xu[1:, 3] = -limits.base_velocity, limits.base_velocity
-    Xl[1:, 4], Xu[1:, 4] = -limits.base_acceleration, limits.base_acceleration
-    Xl[1:, 5], Xu[1:, 5] = limits.reach
-    if limits.base_jerk is not None:
-        jb = limits.base_jerk / U_SCALE
-        lbx[nx : nx + 2 * N : 2], ubx[nx : nx + 2 * N : 2] = -jb, jb
-    if limits.upper_body_jerk is not None:
-        jk = limits.upper_body_jerk / U_SCALE
-        lbx[nx + 1 : nx + 2 * N : 2], ubx[nx + 1 : nx + 2 * N : 2] = -jk, jk
     lbx[nx + 2 * N], ubx[nx + 2 * N] = 0.0, 1e5 / F_SCALE
     lbx[nx + 2 * N + 1], ubx[nx + 2 * N + 1] = 0.0, 1.0
     lbx[-1], ubx[-1] = 0.0, recovery_time_max / N2 / H_SCALE
