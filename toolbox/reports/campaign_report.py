@@ -36,7 +36,8 @@ def _impact(s: dict[str, Any]) -> float | None:
     return None if v is None or s.get("fell") else abs(v)
 
 
-def _force(s: dict[str, Any]) -> float | None:
+def push_magnitude(s: dict[str, Any]) -> float | None:
+    """|F| of a run's first push, N (None without a push)."""
     f = s.get("push_force") or []
     return float(np.linalg.norm(f[0])) if f else None
 
@@ -55,7 +56,7 @@ def table_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> t
     for s in summaries:
         states = " → ".join(x["state"] for x in s["states"])
         lines.append(
-            f"| {s['run']} | {_fmt(_force(s), 1)} | {_fmt(s['t_d'])} | {_fmt(s['psi_dot_d'])} | "
+            f"| {s['run']} | {_fmt(push_magnitude(s), 1)} | {_fmt(s['t_d'])} | {_fmt(s['psi_dot_d'])} | "
             f"{_fmt(s['recovered'])} | {_fmt(s['l_r'])} | {_fmt(s['b_dot_max'])} | {_fmt(s['psi_max'])} | "
             f"{_fmt(_impact(s))} | {states} |"
         )
@@ -75,7 +76,7 @@ def fig8_report(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> tu
     (force, ψ̇_d, outcome, touchdown rate), a summary per variant, then each variant's table."""
     variants: dict[str, list[dict[str, Any]]] = {}
     for s in summaries:
-        variants.setdefault(_variant(s), []).append(s)
+        variants.setdefault(run_variant(s), []).append(s)
     if len(variants) <= 1:
         return _fig8_single(summaries, scenario)
     return _fig8_variants(variants, scenario)
@@ -114,7 +115,7 @@ def _fig8_variants(variants: dict[str, list[dict[str, Any]]], scenario: dict[str
             by[(_row(s), v)] = s
             if _row(s) not in rows:
                 rows.append(_row(s))
-    forces = {r: {round(_force(by[(r, v)]) or 0.0, 6) for v in names if (r, v) in by} for r in rows}
+    forces = {r: {round(push_magnitude(by[(r, v)]) or 0.0, 6) for v in names if (r, v) in by} for r in rows}
     same = all(len(f) == 1 for f in forces.values())
     how = sorted({_calibration_text(s) for runs in variants.values() for s in runs})
     lines = [
@@ -156,7 +157,7 @@ def _fig8_variants(variants: dict[str, list[dict[str, Any]]], scenario: dict[str
             cells += (
                 ["—"] * 4
                 if s is None
-                else [_fmt(_force(s), 1), _fmt(s["psi_dot_d"]), run_outcome(s), _fmt(_impact(s))]
+                else [_fmt(push_magnitude(s), 1), _fmt(s["psi_dot_d"]), run_outcome(s), _fmt(_impact(s))]
             )
         lines.append(
             f"| {r} | {_fmt(first['t_d'])} | {_fmt((first.get('paper') or {}).get('psi_dot_d'))} | "
@@ -219,7 +220,7 @@ def _fig8_single(summaries: list[dict[str, Any]], scenario: dict[str, Any]) -> t
         ]
         lines.append(
             f"| {s['run']} | {_fmt(s['t_d'])} | {_fmt(s['psi_dot_d'])} / {_fmt(paper.get('psi_dot_d'))} | "
-            f"{_fmt(s.get('psi_dot_d_open_loop'))} | {_fmt(_force(s), 1)} | {_fmt(s['recovered'])} | "
+            f"{_fmt(s.get('psi_dot_d_open_loop'))} | {_fmt(push_magnitude(s), 1)} | {_fmt(s['recovered'])} | "
             + " | ".join(pair)
             + " |"
         )
@@ -271,7 +272,8 @@ def _png(fig) -> bytes:
     return figure_png(fig, dpi=110)
 
 
-def _variant(s: dict[str, Any]) -> str:
+def run_variant(s: dict[str, Any]) -> str:
+    """The variant of a run's summary (``<run>__<variant>``), 'default' without one."""
     name = s["run"]
     return name.rsplit("__", 1)[1] if "__" in name else "default"
 
@@ -281,7 +283,7 @@ def comparison_report(summaries: list[dict[str, Any]], scenario: dict[str, Any])
     recovery maps (push force × duration, coloured by outcome)."""
     variants: dict[str, list[dict[str, Any]]] = {}
     for s in summaries:
-        variants.setdefault(_variant(s), []).append(s)
+        variants.setdefault(run_variant(s), []).append(s)
     lines = [
         f"# Closed-loop comparison: {scenario.get('name', '')}",
         "",
@@ -320,7 +322,8 @@ def comparison_report(summaries: list[dict[str, Any]], scenario: dict[str, Any])
     ]
     for s in summaries:
         lines.append(
-            f"| {s['run'].rsplit('__', 1)[0]} | {_variant(s)} | {_fmt(_force(s), 1)} | {_fmt(s['t_d'])} | "
+            f"| {s['run'].rsplit('__', 1)[0]} | {run_variant(s)} | {_fmt(push_magnitude(s), 1)} | "
+            f"{_fmt(s['t_d'])} | "
             f"{_fmt(s['psi_dot_d'])} | {run_outcome(s)} | {_fmt(s['psi_max'], 3)} | "
             f"{_fmt(_impact(s))} | {_fmt(s['l_r'])} |"
         )
@@ -330,7 +333,7 @@ def comparison_report(summaries: list[dict[str, Any]], scenario: dict[str, Any])
     for ax, (name, runs) in zip(axes[0], variants.items(), strict=True):
         for s in runs:
             colour = {"recovered": "C2", "fell": "C3", "gave_up_standing": "C0"}.get(run_outcome(s), "C1")
-            ax.scatter(_force(s), s["t_d"], c=colour, s=60, edgecolors="k")
+            ax.scatter(push_magnitude(s), s["t_d"], c=colour, s=60, edgecolors="k")
         ax.set_title(name)
         ax.set_xlabel("push force [N]")
         ax.set_ylabel("push duration [s]")

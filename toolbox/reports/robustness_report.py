@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from toolbox.reports.campaign_report import push_magnitude, run_variant
 from toolbox.reports.plots import figure_png
 
 Z_95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal law
@@ -30,10 +31,6 @@ def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, flo
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
     return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def _variant(s: dict[str, Any]) -> str:
-    return s["run"].rsplit("__", 1)[1] if "__" in s["run"] else "all"
 
 
 def _factor_values(summaries: list[dict[str, Any]]) -> dict[str, list[tuple[float | str, dict]]]:
@@ -111,7 +108,7 @@ def robustness_report(
 
     groups: dict[str, list[dict]] = {}
     for s in summaries:
-        groups.setdefault(_variant(s), []).append(s)
+        groups.setdefault(run_variant(s), []).append(s)
     lines = [
         f"# Robustness of {scenario.get('name', 'the campaign')}",
         "",
@@ -194,7 +191,7 @@ def robustness_report(
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
     for name, group in groups.items():
         ok = [s for s in group if not s.get("error")]
-        forces = [_magnitude(s) for s in ok]
+        forces = [push_magnitude(s) or 0.0 for s in ok]
         axes[0].scatter(
             forces,
             [min(s.get("psi_max") or 0.0, 0.6) for s in ok],
@@ -219,8 +216,3 @@ def robustness_report(
     plt.close(fig)
     lines += ["", "![runs](robustness.png)", ""]
     return "\n".join(lines) + "\n", figs
-
-
-def _magnitude(s: dict[str, Any]) -> float:
-    f = s.get("push_force") or []
-    return float(np.linalg.norm(f[0])) if f else 0.0
