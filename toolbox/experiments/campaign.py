@@ -491,14 +491,15 @@ def resolve_runs(
 ) -> list[Any]:
     """Each run's :class:`~toolbox.experiments.scenario.Scenario` (configs loaded and validated);
     :class:`ConfigError` naming the run at the first invalid one (a grid value, an override)."""
+    from toolbox.experiments.runner import scenario_plant_options
     from toolbox.experiments.scenario import parse_scenario
 
     resolved = []
     for run, data in runs:
         try:
             sc = parse_scenario(data, path)
-            if backend is not None and backend in ("reduced", "pybullet"):
-                sc.spec.plant.options(backend)  # e.g. robot overrides the backend cannot take
+            if backend is not None:
+                scenario_plant_options(sc, backend)  # e.g. robot overrides the backend cannot take
             resolved.append(sc)
             if run.calibrate is not None:  # the push it searches exists and has a direction
                 with_push_force(data, run.calibrate.push, run.calibrate.force_max, None)

@@ -94,7 +94,7 @@ def scenario_plant_options(
 ) -> dict[str, Any]:
     """The plant factory's options: the scenario's ``plant`` section for ``backend``, then ``extra``
     (a caller's options, e.g. ``gui``) on top. A backend without options in the section gets ``extra``."""
-    options = scenario.spec.plant.options(backend) if backend in ("reduced", "pybullet") else {}
+    options = scenario.spec.plant.options(backend)  # {} for a backend the section has no options for
     if scenario.spec.plant.robot_overrides and backend not in ("reduced", "pybullet"):
         raise ConfigError(f"plant.robot_overrides: backend {backend!r} does not take them")
     if backend == "pybullet" and scenario.plant_robot_config is not None:
