@@ -148,3 +148,50 @@ def test_a_random_campaign_interrupted_by_sigint_resumes_without_redoing_or_blam
     assert len(summaries) == 8 and not any(s.get("error") for s in summaries)
     assert {s["run"] for s in summaries if s["reused"]} == set(finished)
     assert all((out / "runs" / n / "summary.json").stat().st_mtime_ns == t for n, t in finished.items())
+
+
+def _interrupting_payload(tmp_path):
+    return {"out": str(tmp_path / "run"), "run": {"name": "r"}, "hash": "h"}
+
+
+@pytest.mark.parametrize("swallow", [False, True])
+def test_an_interrupt_a_library_turns_into_an_error_or_swallows_is_not_a_fault(
+    tmp_path, monkeypatch, swallow
+):
+    """SIGINT inside a run whose code (a native solver, a fallback chain) converts the
+    KeyboardInterrupt into a RuntimeError, or swallows it and finishes: the campaign is interrupted,
+    no fault is recorded and no summary is left (the run is redone on resume)."""
+    import signal
+
+    from toolbox.experiments import campaign
+
+    def run(payload):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+        except KeyboardInterrupt:
+            if not swallow:
+                raise RuntimeError("solver interrupted") from None
+        out = campaign.Path(payload["out"])
+        (out / "summary.json").write_text(json.dumps({"run": "r", "outcome": "recovered"}))
+        return {"run": "r"}
+
+    monkeypatch.setattr(campaign, "execute_run", run)
+    payload = _interrupting_payload(tmp_path)
+    with pytest.raises(KeyboardInterrupt):
+        campaign.execute_run_recorded(payload)
+    out = tmp_path / "run"
+    assert not (out / "summary.json").exists() and not (out / "error.txt").exists()
+    assert not (out / campaign.RUNNING_MARKER).exists()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_an_error_without_an_interrupt_is_still_a_fault(tmp_path, monkeypatch):
+    from toolbox.experiments import campaign
+
+    def run(payload):
+        raise RuntimeError("solver exploded")
+
+    monkeypatch.setattr(campaign, "execute_run", run)
+    summary = campaign.execute_run_recorded(_interrupting_payload(tmp_path))
+    assert summary["error"] == "RuntimeError: solver exploded"
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["outcome"] == "error"

@@ -446,20 +446,65 @@ def execute_run_recorded(payload: dict[str, Any]) -> dict[str, Any]:
     traceback to ``<run>/error.txt`` and a ``summary.json`` whose ``error`` is its one-line message and
     whose ``outcome`` is ``'error'``; the campaign goes on and its report counts the faults. The summary
     carries the run's resume key like any other, so a rerun reuses it (the same inputs and code fail the
-    same way); changing a config or the code redoes it. ``KeyboardInterrupt`` and ``SystemExit`` are not
-    faults of the run: they stop the campaign.
+    same way); changing a config or the code redoes it.
+
+    An interrupt (SIGINT, Ctrl-C) is not a fault of the run: it stops the campaign. Native libraries may
+    turn the ``KeyboardInterrupt`` raised inside them into another exception, or swallow it (a solver
+    failure the fallback chain then handles), so the interrupt is noticed by a SIGINT handler of this
+    call, not by the exception's type: an exception after it re-raises ``KeyboardInterrupt``, and a run
+    that finished after it has its ``summary.json`` removed (it is redone on resume, never reused).
     """
-    marker = Path(payload["out"]) / RUNNING_MARKER
+    out = Path(payload["out"])
+    marker = out / RUNNING_MARKER
     marker.parent.mkdir(parents=True, exist_ok=True)
     marker.write_text(f"{os.getpid()}\n")
     try:
-        return execute_run(payload)
-    except Exception as exc:  # noqa: BLE001 -- recorded as the run's result, see the docstring
-        import traceback
+        with SigintWatch() as sigint:
+            try:
+                summary = execute_run(payload)
+            except Exception as exc:  # noqa: BLE001 -- recorded as the run's result, see the docstring
+                if sigint.seen:
+                    raise KeyboardInterrupt from exc
+                import traceback
 
-        return record_fault(payload, f"{type(exc).__name__}: {exc}", traceback.format_exc())
+                return record_fault(payload, f"{type(exc).__name__}: {exc}", traceback.format_exc())
+            if sigint.seen:
+                (out / "summary.json").unlink(missing_ok=True)
+                raise KeyboardInterrupt
+            return summary
     finally:
         marker.unlink(missing_ok=True)
+
+
+class SigintWatch:
+    """Context manager: while active, SIGINT sets :attr:`seen` and raises ``KeyboardInterrupt`` (as
+    Python's default handler does); the previous handler is restored on exit. Outside the main thread
+    (a Dask worker's thread) no handler can be installed and :attr:`seen` stays ``False``."""
+
+    def __init__(self) -> None:
+        self.seen = False
+        self._previous: Any = None
+        self._installed = False
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        self.seen = True
+        raise KeyboardInterrupt
+
+    def __enter__(self) -> SigintWatch:
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+            self._installed = True
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        import signal
+
+        if self._installed:
+            previous = self._previous
+            signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
 
 
 def record_fault(payload: dict[str, Any], error: str, details: str) -> dict[str, Any]:
