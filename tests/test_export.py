@@ -21,6 +21,7 @@ import pytest
 import yaml
 
 from toolbox.cli import main
+from toolbox.control.controller import build_mpcs
 from toolbox.control.impact import IMPACT_ESTIMATOR_KINDS
 from toolbox.experiments.scenario import Scenario, load_scenario
 from toolbox.export import export_controller
@@ -356,7 +357,8 @@ def test_state_and_command_csv_round_trip(tmp_path):
 @pytest.fixture(scope="module")
 def short_command_export(tmp_path_factory):
     """N = 6 with the command options (lag compensation, first-sample tilt acceleration, upper body from
-    the reference offset), recovery.yaml's reach cap delay and no external-force margin."""
+    the reference offset), recovery.yaml's reach cap delay, no external-force margin, straight to tilt
+    above 0.15 rad/s and the tilt disturbance observer (filtered)."""
     if shutil.which("cc") is None or shutil.which("make") is None:
         pytest.skip("no C toolchain")
     tmp = tmp_path_factory.mktemp("short_command_export")
@@ -371,7 +373,9 @@ def short_command_export(tmp_path_factory):
         horizon=6,
         command=command,
         tilt__upper_body_reach_cap_delay=1,
+        tilt__disturbance={"hold": 0.2, "filter_time_constant": 0.02, "gain": 0.9},
         supervisor__external_force_margin=None,
+        supervisor__psi_dot_direct=0.15,
     )
     out = tmp / "export"
     _, prep = export_controller(ROBOT_YAML, ctrl_yaml, out, prefix="tbx")
@@ -393,3 +397,7 @@ def test_short_export_of_the_command_options_matches_python(short_command_export
     assert cmp.decisions_identical, cmp.first_mismatches
     assert cmp.max_number_difference <= TOLERANCE
     assert {"no_tilt", "tilt"} <= set(cmp.states_visited)
+    # the disturbance estimate changes the commands: Python without it does not match the library
+    plain = cc.model_copy(update={"tilt": cc.tilt.model_copy(update={"disturbance": None})})
+    mpcs = build_mpcs(prep.robot, plain, backend="daqp")
+    assert compare(lib, prep.robot, plain, mpcs, recs).max_number_difference > 1e-3

@@ -1,5 +1,6 @@
 # The recovery controller: paper.yaml with the wheels' velocity lag compensated in the command, the tilt
-# plan's first-sample acceleration applied at once and a finer sampling of the same 1.6 s horizon
+# plan's first-sample acceleration applied at once, a finer sampling of the same 1.6 s horizon, the push
+# estimated and predicted by the tilt MPC, and a detected tilt going to the tilt MPC at once
 # (README "Recovery close to the limit" for the measurements).
 horizon: 20                   # N samples: 1.6 s horizon as the paper's, sampled finer
 sampling_period: 0.08         # T, s: the base reaches the planned acceleration 20 % sooner than at 0.1 s
@@ -23,6 +24,11 @@ tilt:                         # objective (22)-(24): w1, w2, w3 (not published i
                                      # within T (it needs jerks ~1e14 m/s^3): with 0 the hard tilt QP is
                                      # infeasible there (8 of 143 random falling states), with 1 never;
                                      # the largest recovered push is the same (389 N)
+  disturbance:                       # the push estimated (residual of (7) at the measured state) and
+    hold: 0.2                        # predicted over the next 0.2 s (toolbox.control.disturbance); with
+                                     # null the MPC plans as if the push had ended. Recovery map, reduced
+                                     # plant, from behind: 0.5 s push 60.8 -> 75.1 N, 0.2 s 119.5 -> 125.2 N
+                                     # (hold 0.4 and measured accelerations the same; hold 0.1: 73.4 N)
 landing:                      # section V-A: tracking weights at zero
   weights:
     cop_centring: 10.0
@@ -30,7 +36,9 @@ landing:                      # section V-A: tracking weights at zero
     jerk: 1.0e-5
 supervisor:                   # Fig. 4
   enabled: true
-  psi_dot_direct: 1.5         # psi_dot_l, rad/s: not published, assumed
+  psi_dot_direct: 0.15        # psi_dot_l, rad/s: = tilt_detection_rate, a tilt detected by its rate goes
+                              # to the tilt MPC at once (paper.yaml's 1.5 first tries landing, which holds
+                              # the base still for 0.06 s of a 0.2 s push: 109.7 -> 119.5 N from behind)
   psi_dot_impact_limit: 0.8   # psi_dot_lim, rad/s [P section VII]
   tilt_detection_angle: 0.01  # rad
   tilt_detection_rate: 0.15   # rad/s

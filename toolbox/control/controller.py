@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from toolbox.control.disturbance import TiltDisturbanceObserver
 from toolbox.control.impact import ImpactPrediction, make_impact_estimator
 from toolbox.control.lag import lag_command
 from toolbox.control.recovery_bound import supervisor_bound
@@ -162,6 +163,9 @@ class Controller:
         self._b = _Reference()
         self._c = _Reference()
         self._initialised = False
+        self.disturbance = (
+            TiltDisturbanceObserver(robot, config) if config.tilt.disturbance is not None else None
+        )
 
     def set_references(self, references: References, yaw_rate_reference: float | None = None) -> None:
         """Change the references of the no-tilt MPC from the next step on."""
@@ -175,6 +179,8 @@ class Controller:
         for m in self.mpcs.values():
             m.reset()
         self._initialised = False
+        if self.disturbance is not None:
+            self.disturbance.reset()
 
     def step(self, t: float, measured: PlantState) -> ControlOutput:
         """One control period; see the module docstring."""
@@ -191,6 +197,8 @@ class Controller:
         axis = decision.axis if state in (TILT, LANDING) else None
         dt = self.period
         plan = None
+        if self.disturbance is not None and state != TILT:
+            self.disturbance.reset()
         if state == FALLEN:
             command = self._stop(dt)
         else:
@@ -202,6 +210,8 @@ class Controller:
                 plan = self.mpcs[("landing", axis)].solve(mpc_state, References())
                 command = self._apply_xy(plan, mpc_state, dt, 0.0)
             else:
+                if self.disturbance is not None:
+                    mpc_state.tilt_disturbance = self._disturbance(axis, measured, mpc_state, dt)
                 plan = self.mpcs[("tilt", axis)].solve(mpc_state)
                 command = self._apply_tilt(plan, mpc_state, dt)
             command = self._compensate_lag(command, mpc_state.b[:, 1], dt)
@@ -221,6 +231,18 @@ class Controller:
             c[:, :2] = b[:, :2] + (self._c.x[:, :2] - self._b.x[:, :2])
         psi = [measured.psi, measured.psi_dot, measured.psi_ddot] if measured.tilt_axis else [0.0, 0.0, 0.0]
         return MpcState(b=b, c=c, psi=psi, yaw=measured.yaw, yaw_rate=measured.yaw_rate)
+
+    def _disturbance(self, axis: str, measured: PlantState, s: MpcState, dt: float) -> float:
+        """The observer's estimate δ (kg·m) about ``axis`` (0 if the plant reports another axis)."""
+        assert self.disturbance is not None
+        if measured.tilt_axis != axis:
+            self.disturbance.reset()
+            return 0.0
+        b, c = s.b, s.c  # positions as the MPC has them; accelerations per tilt.disturbance
+        if self.config.tilt.disturbance.accelerations == "measured":
+            b, c = b.copy(), c.copy()
+            b[:, 2], c[:, 2] = measured.b[:, 2], measured.c[:, 2]
+        return self.disturbance.update(axis, s.yaw, b, c, s.psi[0], s.psi[2], dt)
 
     def _apply_xy(self, plan: Plan, s: MpcState, dt: float, yaw_rate: float) -> Command:
         jb, jc = plan.trajectories["jerk_b"][0], plan.trajectories["jerk_c"][0]

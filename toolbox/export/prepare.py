@@ -47,6 +47,7 @@ _EXPECTED_LAYOUT = {
     "base_position_ref": 2,
     "cop_offset_ref": 2,
     "upper_body_offset_ref": 2,
+    "tilt_disturbance": 1,
 }
 
 
@@ -204,6 +205,12 @@ def prepare_export(
         raise ToolboxError(
             f"{controller_path}: field 'tilt.nonlinear.hessian' is {nl.hessian!r}; the C export generates "
             "the Gauss-Newton SQP of the nonlinear tilt MPC only (set it to 'gauss_newton')"
+        )
+    dist = ctrl_cfg.tilt.disturbance
+    if dist is not None and dist.accelerations != "reference":
+        raise ToolboxError(
+            f"{controller_path}: field 'tilt.disturbance.accelerations' is {dist.accelerations!r}; the C "
+            "export's input has no measured accelerations (set it to 'reference')"
         )
     if dict(PARAMETER_LAYOUT) != _EXPECTED_LAYOUT:
         raise RuntimeError("toolbox.mpc.state.PARAMETER_LAYOUT changed: update templates/step.c.in")

@@ -15,6 +15,7 @@ from typing import Any
 
 import casadi as ca
 
+from toolbox.control.disturbance import residual_coefficients
 from toolbox.control.impact import (
     IMPACT_ESTIMATOR_KINDS,
 )
@@ -24,7 +25,8 @@ from toolbox.exceptions import ToolboxError
 from toolbox.export import cabi
 from toolbox.export.prepare import NL_KINDS as _NL_KINDS
 from toolbox.export.prepare import PreparedExport
-from toolbox.model.config import AXIS_NAMES
+from toolbox.model.config import AXIS_NAMES, ControllerConfig
+from toolbox.model.robot import Robot
 from toolbox.mpc.plan import FALLBACKS
 from toolbox.mpc.state import N_PARAMETERS, PARAMETER_LAYOUT
 from toolbox.qp import sqp
@@ -256,6 +258,7 @@ def write_templates(
         tilt_first_sample=int(ctrl.command.tilt_acceleration == "first_sample"),
         upper_body_reference=int(ctrl.command.upper_body_source == "reference"),
         feasibility_check=c_double(ctrl.solver.feasibility_check),
+        **_disturbance_fields(robot, ctrl),
         N_PARAM=N_PARAMETERS,
         param_defines="\n".join(offsets),
         N_MPC=n_mpc,
@@ -353,6 +356,25 @@ def write_templates(
             cmake_casadi_sources="\n".join(f"  {s}" for s in casadi_sources),
         )
     )
+
+
+def _disturbance_fields(robot: Robot, ctrl: ControllerConfig) -> dict[str, Any]:
+    """The template values of ``tilt.disturbance`` (from
+    :func:`~toolbox.control.disturbance.residual_coefficients`)."""
+    dist = ctrl.tilt.disturbance
+    co = [residual_coefficients(robot, a) for a in AXIS_NAMES]
+    return {
+        "has_disturbance": int(dist is not None),
+        "dist_filter_tau": c_double(0.0 if dist is None else dist.filter_time_constant),
+        "dist_gain": c_double(1.0 if dist is None else dist.gain),
+        "dist_A": c_double(co[0].A),
+        "dist_B": c_double(co[0].B),
+        "dist_m_c": c_double(co[0].m_c),
+        "dist_k_b": c_double(co[0].k_b),
+        "dist_k_c": c_double(co[0].k_c),
+        "dist_K": ", ".join(c_double(k.K) for k in co),
+        "dist_normal": ", ".join(c_double(k.normal_angle) for k in co),
+    }
 
 
 def _fallen_tables(supervisor: Supervisor) -> tuple[list[list[float]], list[list[float]], list[int]]:

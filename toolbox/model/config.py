@@ -273,7 +273,42 @@ class TiltSection(_Strict):
             "'model': ψ̈₀ is ignored, the model alone gives ψ̈.",
         )
 
+    class Disturbance(_Strict):
+        """The external moment about the tilt axis (the push) estimated and predicted by the tilt MPC.
+
+        Each control period in tilt, :class:`~toolbox.control.disturbance.TiltDisturbanceObserver`
+        computes the residual δ of the tilt relation (7) at the measured state (ψ, ψ̈ and the bodies'
+        measured accelerations), low-pass filtered; the linear tilt MPC adds δ to the right side of
+        (7) at the horizon's samples within ``hold`` and 0 after. Without it (null) the MPC predicts
+        that the push has ended, however long it lasts.
+        """
+
+        hold: float = Field(
+            gt=0.0,
+            le=5.0,
+            description="Time over which the prediction keeps the estimated disturbance, s (the samples "
+            "t_k = k T ≤ hold; at least the first sample).",
+        )
+        filter_time_constant: NonNegativeFloat = Field(
+            default=0.0,
+            le=1.0,
+            description="Time constant of the first-order low-pass filter of the estimate, s (0: none).",
+        )
+        gain: float = Field(
+            default=1.0, ge=0.0, le=2.0, description="Factor applied to the estimate (1: as estimated)."
+        )
+        accelerations: Literal["reference", "measured"] = Field(
+            default="reference",
+            description="Body accelerations in the residual of (7): 'reference', those of the controller's "
+            "reference motion (the MPC's state); 'measured', the plant's or estimator's.",
+        )
+
     weights: TiltWeights
+    disturbance: TiltSection.Disturbance | None = Field(
+        default=None,
+        description="Estimate the external moment about the tilt axis and predict it over a hold time "
+        "(linear tilt model only); null (default, the paper): the MPC predicts no external force.",
+    )
     upper_body_reach_toward_tilt: NonNegativeFloat | None = Field(
         default=0.0,
         description="Largest c̄ − b̄ towards the tilt direction in the tilt MPC's reach constraint (26), m; "
@@ -489,6 +524,11 @@ class ControllerConfig(_Strict):
                 f"resolve_period = {self.resolve_period} s must divide sampling_period = "
                 f"{self.sampling_period} s (ratio {ratio:.6g}, not a whole number): the MPC's samples must "
                 f"fall on control periods; e.g. resolve_period = {lower:.6g} s"
+            )
+        if self.tilt.disturbance is not None and self.tilt.model != "linear":
+            raise ValueError(
+                "tilt.disturbance is implemented for tilt.model 'linear' only; set it to null or the model "
+                "to 'linear'"
             )
         return self
 

@@ -99,7 +99,9 @@ class TiltPrediction:
 
     For each of ``pos``, ``vel``, ``acc`` of ψ: ``Ψ = Ub @ B⃛ + Uc @ C⃛ + Sb @ b̂₀ + Sc @ ĉ₀ + Sψ @ ψ̂₀ + k``
     stored as ``U_b[q]``, ``U_c[q]``, ``S_b[q]``, ``S_c[q]``, ``S_psi[q]``, ``const[q]`` with q in
-    {"pos", "vel", "acc"}. Positions are "bar" positions along the tilt direction.
+    {"pos", "vel", "acc"}. Positions are "bar" positions along the tilt direction. ``D[q]`` (N×N) maps
+    a disturbance sequence δ₁..δ_N added to the right side of (7) at samples 1..N (kg·m: an external
+    moment about the axis divided by g) to the same trajectory: ``Ψ += D[q] @ δ``.
 
     Attributes:
         M: the lower-triangular matrix of the left side of (16).
@@ -117,6 +119,7 @@ class TiltPrediction:
     S_c: dict[str, np.ndarray]
     S_psi: dict[str, np.ndarray]
     const: dict[str, np.ndarray]
+    D: dict[str, np.ndarray]
 
 
 def tilt_prediction(
@@ -170,4 +173,5 @@ def tilt_prediction(
         S_c={q: U[q] @ jerk_sc for q in U},
         S_psi={q: U[q] @ jerk_spsi + S[q] for q in U},
         const={q: U[q] @ jerk_const for q in U},
+        D={q: U[q] @ Minv for q in U},
     )

@@ -8,6 +8,9 @@ Conventions (SI units, world frame unless stated):
 * ``psi``: tilt angle, rate, acceleration (rad, rad/s, rad/s²) about the active tilt axis, ψ ≥ 0.
 * ``yaw``, ``yaw_rate``: heading of the base frame in the world, rad and rad/s; the yaw over the
   horizon is predicted as ``yaw + yaw_rate · t`` (a known input, so every constraint stays linear).
+* ``tilt_disturbance``: an estimate δ of the external moment about the active tilt axis, in the units
+  of the tilt relation (7) (kg·m: a moment divided by g), added to its right side; the tilt MPC
+  predicts it over ``tilt.disturbance.hold`` (:mod:`toolbox.control.disturbance` estimates it).
 * references: base velocity and position in the world frame; CoP and upper-body offsets relative
   to the base CoM in the *base* frame (usually zero).
 
@@ -36,6 +39,7 @@ PARAMETER_LAYOUT: dict[str, int] = {
     "base_position_ref": 2,
     "cop_offset_ref": 2,
     "upper_body_offset_ref": 2,
+    "tilt_disturbance": 1,  # δ of the tilt relation (7), kg·m (0 unless tilt.disturbance is set)
 }
 N_PARAMETERS = sum(PARAMETER_LAYOUT.values())
 
@@ -77,12 +81,13 @@ class MpcState:
     psi: np.ndarray = field(default_factory=lambda: np.zeros(3))
     yaw: float = 0.0
     yaw_rate: float = 0.0
+    tilt_disturbance: float = 0.0
 
     def __post_init__(self) -> None:
         self.b = _array(self.b, (2, 3), "b")
         self.c = _array(self.c, (2, 3), "c")
         self.psi = _array(self.psi, (3,), "psi")
-        for name in ("yaw", "yaw_rate"):
+        for name in ("yaw", "yaw_rate", "tilt_disturbance"):
             v = float(getattr(self, name))
             if not math.isfinite(v):
                 raise StateError(f"state key '{name}' must be a finite number, got {v}")
@@ -116,6 +121,7 @@ def pack_parameters(
     p[19:21] = state.b[:, 0] if refs.base_position is None else refs.base_position
     p[21:23] = refs.cop_offset
     p[23:25] = refs.upper_body_offset
+    p[25] = state.tilt_disturbance
     return p
 
 

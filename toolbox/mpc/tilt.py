@@ -9,9 +9,15 @@ Objective ``w₁ O₁ + w₂ O₂ + w₃ O₃`` of (22)–(24). Constraints: (25
 along x (hard), (26) upper-body reach along x (soft; towards the tilt direction at most
 ``tilt.upper_body_reach_toward_tilt`` from sample ``tilt.upper_body_reach_cap_delay`` + 1 on, see
 :func:`~toolbox.mpc.horizon.tilt_reach_upper`), (27) Ψ ≥ 0 (soft).
+
+With ``tilt.disturbance`` set, the parameter ``tilt_disturbance`` δ (an estimate of the external moment
+about the axis, :mod:`toolbox.control.disturbance`) is added to the right side of (7) at the samples
+within ``tilt.disturbance.hold``: Ψ gains ``D δ`` (:class:`~toolbox.model.prediction.TiltPrediction`).
 """
 
 from __future__ import annotations
+
+import math
 
 import casadi as ca
 
@@ -51,7 +57,19 @@ def tilt_definition(robot: Robot, ctrl: ControllerConfig, axis: str) -> QpDefini
             + D(tp.const[q])
         )
 
-    Psi, Psi_dot, Psi_ddot = psi_of("pos"), psi_of("vel"), psi_of("acc")
+    dist = ctrl.tilt.disturbance
+    if dist is not None:  # δ of (7) at the samples t_k = k T ≤ hold (at least the first), 0 after
+        n_hold = max(1, min(N, int(math.floor(dist.hold / T + 1e-9))))
+        profile = ca.DM([1.0] * n_hold + [0.0] * (N - n_hold))
+        delta = par["tilt_disturbance"] * profile
+    else:
+        delta = None
+
+    def with_disturbance(q: str) -> ca.SX:
+        e = psi_of(q)
+        return e if delta is None else e + ca.mtimes(ca.DM(tp.D[q]), delta)
+
+    Psi, Psi_dot, Psi_ddot = with_disturbance("pos"), with_disturbance("vel"), with_disturbance("acc")
     w = ctrl.tilt.weights
     objective = 0.5 * (
         w.tilt_angle * ca.sumsqr(Psi) + w.tilt_rate * ca.sumsqr(Psi_dot) + w.jerk * ca.sumsqr(x)
