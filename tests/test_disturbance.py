@@ -154,3 +154,14 @@ def test_disturbance_needs_the_linear_tilt_model():
     data["tilt"]["disturbance"] = {"hold": 0.0}
     with pytest.raises(ConfigError, match="hold"):
         parse_controller(data)
+
+
+def test_plan_state_takes_a_disturbance_in_range():
+    from toolbox.exceptions import StateError
+    from toolbox.mpc.state import state_from_json
+
+    z = {"x": [0.0, 0.0, 0.0], "y": [0.0, 0.0, 0.0]}
+    state, _ = state_from_json({"b": z, "c": z, "psi": [0.05, 0.5, 0.0], "tilt_disturbance": -6.0})
+    assert state.tilt_disturbance == -6.0
+    with pytest.raises(StateError, match=r"tilt_disturbance.*\[-1000, 1000\]"):
+        state_from_json({"b": z, "c": z, "tilt_disturbance": 1e6})

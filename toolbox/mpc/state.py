@@ -140,6 +140,7 @@ USER_STATE_BOUNDS: dict[str, tuple[float, float]] = {
     "psi_ddot": (-1e5, 1e5),  # rad/s²
     "yaw": (-1e3, 1e3),  # rad
     "yaw_rate": (-100.0, 100.0),  # rad/s
+    "tilt_disturbance": (-1e3, 1e3),  # kg·m: a moment about the tilt axis over g (1e3: 9.8 kN·m)
 }
 """Ranges of the numbers of a ``toolbox plan`` state (JSON): finite and physically possible."""
 
@@ -156,7 +157,7 @@ def _user_array(value: Any, n: int, key: str, kinds: tuple[str, ...] = _TRIPLET)
     return out
 
 
-_STATE_KEYS = {"b", "c", "psi", "yaw", "yaw_rate", "references"}
+_STATE_KEYS = {"b", "c", "psi", "yaw", "yaw_rate", "tilt_disturbance", "references"}
 _REF_KEYS = {"base_velocity", "base_position", "cop_offset", "upper_body_offset"}
 
 
@@ -164,7 +165,8 @@ def state_from_json(data: Any) -> tuple[MpcState, References]:
     """Parse the JSON state of ``toolbox plan``; raises :class:`StateError` with a one-line message.
 
     Keys: ``b``, ``c`` (required): ``{"x": [pos, vel, acc], "y": [...]}``; ``psi``: ``[angle, rate,
-    acc]`` (default zeros); ``yaw``, ``yaw_rate`` (default 0); ``references``: ``{"base_velocity":
+    acc]`` (default zeros); ``yaw``, ``yaw_rate`` (default 0); ``tilt_disturbance`` (kg·m, default 0;
+    used by a tilt MPC with ``tilt.disturbance``); ``references``: ``{"base_velocity":
     [vx, vy], "base_position": [x, y], "cop_offset": [x, y], "upper_body_offset": [x, y]}``.
     """
     if not isinstance(data, dict):
@@ -181,6 +183,7 @@ def state_from_json(data: Any) -> tuple[MpcState, References]:
         psi=_user_array(data.get("psi", [0.0, 0.0, 0.0]), 3, "psi", ("psi", "psi_dot", "psi_ddot")),
         yaw=_number(data.get("yaw", 0.0), "yaw", "yaw"),
         yaw_rate=_number(data.get("yaw_rate", 0.0), "yaw_rate", "yaw_rate"),
+        tilt_disturbance=_number(data.get("tilt_disturbance", 0.0), "tilt_disturbance", "tilt_disturbance"),
     )
     r = data.get("references", {})
     if not isinstance(r, dict):
