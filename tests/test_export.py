@@ -357,8 +357,8 @@ def test_state_and_command_csv_round_trip(tmp_path):
 @pytest.fixture(scope="module")
 def short_command_export(tmp_path_factory):
     """N = 6 with the command options (lag compensation, first-sample tilt acceleration, upper body from
-    the reference offset), recovery.yaml's reach cap delay, no external-force margin, straight to tilt
-    above 0.15 rad/s and the tilt disturbance observer (filtered)."""
+    the reference offset), recovery.yaml's reach cap delay, no external-force margin, its tilt push
+    margin and exit rate, and the tilt disturbance observer (filtered)."""
     if shutil.which("cc") is None or shutil.which("make") is None:
         pytest.skip("no C toolchain")
     tmp = tmp_path_factory.mktemp("short_command_export")
@@ -375,7 +375,9 @@ def short_command_export(tmp_path_factory):
         tilt__upper_body_reach_cap_delay=1,
         tilt__disturbance={"hold": 0.2, "filter_time_constant": 0.02, "gain": 0.9},
         supervisor__external_force_margin=None,
-        supervisor__psi_dot_direct=0.15,
+        supervisor__psi_dot_direct=0.4,
+        supervisor__tilt_push_margin=7.5,
+        supervisor__tilt_exit_rate=0.15,
     )
     out = tmp / "export"
     _, prep = export_controller(ROBOT_YAML, ctrl_yaml, out, prefix="tbx")

@@ -354,3 +354,38 @@ def test_the_push_check_can_be_disabled():
     cfg = CFG.model_copy(update={"external_force_margin": None})
     sup, _ = make(SAFE, cfg=cfg)
     assert sup.update(0.0, 0.02, 0.3, "front", psi_ddot=5.0).state == LANDING
+
+
+def test_a_strong_push_goes_to_tilt_at_once_with_tilt_push_margin():
+    """tilt_push_margin 7.5 rad/s²: a detected tilt with ψ̈ above the gravity-only −3.0 + 7.5 = 4.5
+    rad/s² goes to tilt although the impact prediction (assuming the push ended) is safe; just below it
+    the paper's rules apply (landing, margin check off); without a measured ψ̈ it is not checked."""
+    cfg = CFG.model_copy(update={"external_force_margin": None, "tilt_push_margin": 7.5})
+    sup, _ = make(SAFE, cfg=cfg)
+    d = sup.update(0.0, 0.02, 0.3, "front", psi_ddot=4.6)
+    assert d.state == TILT and "tilt_push_margin" in d.reason
+    sup, _ = make(SAFE, cfg=cfg)
+    assert sup.update(0.0, 0.02, 0.3, "front", psi_ddot=4.4).state == LANDING
+    sup, _ = make(SAFE, cfg=cfg)
+    assert sup.update(0.0, 0.02, 0.3, "front", psi_ddot=None).state == LANDING
+    sup, _ = make(SAFE, cfg=cfg)
+    assert sup.update(0.0, 0.005, 0.1, "front", psi_ddot=50.0).state == NO_TILT  # not detected
+
+
+def test_tilt_exit_rate_keeps_tilt_until_the_rate_has_dropped():
+    """tilt_exit_rate 0.15: with a safe prediction, tilt stays while ψ̇ > 0.15 (although ψ̇ < ψ̇_l) and
+    goes to landing below it; above psi_dot_direct it is refused at load."""
+    cfg = CFG.model_copy(update={"tilt_exit_rate": 0.15})
+    sup, _ = make(SAFE, cfg=cfg)
+    sup.update(0.0, 0.02, 2.0, "front")  # psi_dot > psi_dot_l: tilt
+    assert sup.state == TILT
+    d = sup.update(0.02, 0.03, 0.3, "front")
+    assert d.state == TILT and "tilt_exit_rate" in d.reason
+    assert sup.update(0.04, 0.03, 0.1, "front").state == LANDING
+    sup, _ = make(SAFE)
+    sup.update(0.0, 0.02, 2.0, "front")
+    assert sup.update(0.02, 0.03, 0.3, "front").state == LANDING  # the paper's rule
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match="tilt_exit_rate"):
+        SupervisorConfig.model_validate({**CFG.model_dump(), "tilt_exit_rate": CFG.psi_dot_direct + 1})

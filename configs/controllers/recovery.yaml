@@ -36,9 +36,13 @@ landing:                      # section V-A: tracking weights at zero
     jerk: 1.0e-5
 supervisor:                   # Fig. 4
   enabled: true
-  psi_dot_direct: 0.15        # psi_dot_l, rad/s: = tilt_detection_rate, a tilt detected by its rate goes
-                              # to the tilt MPC at once (paper.yaml's 1.5 first tries landing, which holds
-                              # the base still for 0.06 s of a 0.2 s push: 109.7 -> 119.5 N from behind)
+  psi_dot_direct: 0.4         # psi_dot_l, rad/s: above the weak push's 0.36 rad/s (it never enters tilt)
+  tilt_exit_rate: 0.15        # rad/s: tilt hands over to landing only once psi_dot <= 0.15 (a long push
+                              # may still act; with psi_dot_l the robot landed mid-push: 0.5 s 67.5 N)
+  tilt_push_margin: 7.5       # rad/s^2: a detected tilt with psi_ddot > passive + 7.5 goes to tilt at
+                              # once (reduced plant: the weak push peaks at 7.1, a 0.5 s push near the
+                              # limit shows 8.8). Detected tilts going to landing first hold the base
+                              # for 0.04-0.06 s of the push: 0.2 s 109.7 -> 125.2 N, 0.5 s 65 -> 75.1 N
   psi_dot_impact_limit: 0.8   # psi_dot_lim, rad/s [P section VII]
   tilt_detection_angle: 0.01  # rad
   tilt_detection_rate: 0.15   # rad/s

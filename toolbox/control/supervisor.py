@@ -252,6 +252,18 @@ class Supervisor:
             detected = f"psi_dot {psi_dot:.2f} > tilt_detection_rate {cfg.tilt_detection_rate:.2f}"
         else:
             return self._stay(None, "no tilt detected", axis)
+        push = cfg.tilt_push_margin
+        if push is not None and psi_ddot is not None:
+            passive = self.estimator(axis).tilt_acceleration(psi)
+            if psi_ddot > passive + push:
+                return self._go(
+                    t,
+                    TILT,
+                    axis,
+                    None,
+                    f"{axis}: {detected}, psi_ddot {psi_ddot:.2f} > passive {passive:.2f} + tilt_push_margin "
+                    f"{push:.2f}: pushed over",
+                )
         if psi_dot > cfg.psi_dot_direct:
             return self._go(
                 t, TILT, axis, None, f"{axis}: psi_dot {psi_dot:.2f} > psi_dot_l {cfg.psi_dot_direct:.2f}"
@@ -283,8 +295,11 @@ class Supervisor:
         if self.axis is None:  # cannot happen: tilt is entered with an axis
             return self._stay(None, "tilt without axis")
         pred = self.estimator(self.axis).predict(psi, psi_dot)
-        if psi_dot > cfg.psi_dot_direct:
-            return self._stay(pred, f"psi_dot {psi_dot:.2f} > psi_dot_l {cfg.psi_dot_direct:.2f}")
+        if cfg.tilt_exit_rate is None:
+            if psi_dot > cfg.psi_dot_direct:
+                return self._stay(pred, f"psi_dot {psi_dot:.2f} > psi_dot_l {cfg.psi_dot_direct:.2f}")
+        elif psi_dot > cfg.tilt_exit_rate:
+            return self._stay(pred, f"psi_dot {psi_dot:.2f} > tilt_exit_rate {cfg.tilt_exit_rate:.2f}")
         lim = cfg.psi_dot_impact_limit
         if pred.touchdown and abs(pred.touchdown_rate) <= lim:
             return self._go(

@@ -393,6 +393,23 @@ class SupervisorConfig(_Strict):
         "the estimator's gravity-only tilt acceleration by more than this (a push still acts); null "
         "disables the check.",
     )
+    tilt_exit_rate: float | None = Field(
+        default=None,
+        gt=0.0,
+        le=100.0,
+        description="rad/s: tilt goes to landing only once ψ̇ ≤ this (and the touchdown predicted "
+        "safe); null (default, the paper): psi_dot_direct. Lower than psi_dot_direct, the tilt MPC keeps "
+        "the robot until the tilt has nearly stopped rising (a long push may still act).",
+    )
+    tilt_push_margin: float | None = Field(
+        default=None,
+        gt=0.0,
+        le=1e3,
+        description="rad/s²: from no_tilt, a detected tilt whose measured ψ̈ exceeds the estimator's "
+        "gravity-only tilt acceleration by more than this goes to tilt at once (a push strong enough to "
+        "tip the robot still acts; the impact prediction assumes it has ended); null (default, the "
+        "paper): not checked.",
+    )
     impact_estimator: Literal["paper", "exact_rotation"] = Field(
         default="paper", description="'paper': (28)–(31); 'exact_rotation': from the exact model (3)."
     )
@@ -408,6 +425,11 @@ class SupervisorConfig(_Strict):
             raise ValueError(
                 f"supervisor.landed_angle = {self.landed_angle} rad must be < tilt_detection_angle = "
                 f"{self.tilt_detection_angle} rad"
+            )
+        if self.tilt_exit_rate is not None and self.tilt_exit_rate > self.psi_dot_direct:
+            raise ValueError(
+                f"supervisor.tilt_exit_rate = {self.tilt_exit_rate} rad/s must be ≤ psi_dot_direct = "
+                f"{self.psi_dot_direct} rad/s (landing would re-enter tilt at once)"
             )
         return self
 
