@@ -26,6 +26,8 @@ def _ctrl(delay: int, model: str = "linear"):
     data = read_yaml(RECOVERY)
     data["tilt"]["upper_body_reach_cap_delay"] = delay
     data["tilt"]["model"] = model
+    if model != "linear":
+        data["tilt"]["disturbance"] = None  # the disturbance observer is the linear tilt MPC's
     return parse_controller(data)
 
 
