@@ -566,6 +566,7 @@ def run_campaign(
         )
     n_workers = workers or spec.workers or os.cpu_count() or 1
     address = dask or spec.dask
+    _warm_mpcs(payloads, resolved, runs, n_workers, address)
 
     def store(c: dict[str, Any]) -> None:
         cal_done[c["key"]] = c
@@ -623,6 +624,25 @@ def _render_worst(runs, resolved, summaries: list[dict[str, Any]], backend: str,
 RUNNING_MARKER = ".running"
 """A run folder's marker while a worker runs it (removed at its end): after a worker process died,
 it tells the runs that had started (suspects) from those that were only queued."""
+
+
+def _warm_mpcs(payloads: list[dict[str, Any]], resolved, runs, n_workers: int, address: str | None) -> None:
+    """Condense the MPCs of every configuration the payloads run, in this process, before a local pool
+    of forked workers starts: the workers inherit them (copy-on-write), so the set-up is paid once per
+    configuration instead of once per worker. Nothing to do for one worker (it runs here), on Dask, or
+    where workers are spawned (they would not inherit)."""
+    import multiprocessing
+
+    if n_workers < 2 or address is not None or len(payloads) < 2:
+        return
+    if multiprocessing.get_start_method(allow_none=True) not in (None, "fork"):
+        return
+    if multiprocessing.get_start_method() != "fork":
+        return
+    todo = {p["run"]["name"] for p in payloads}
+    for (run, _), sc in zip(runs, resolved, strict=True):
+        if run.name in todo and run.recovery is None:
+            mpcs_for(sc)  # cached by configuration: one build per distinct robot and controller
 
 
 def _execute(
