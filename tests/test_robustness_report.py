@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import yaml
 from scipy.stats import binomtest
@@ -47,3 +48,34 @@ def test_a_paired_random_campaign_reports_rates_factors_and_replays(tmp_path):
     for s in not_recovered:
         assert f"--only {s['run']}" in report
     assert len(json.loads((out / "results.json").read_text())) == 6
+
+
+def test_a_reduced_plant_robustness_campaign_animates_its_worst_run(tmp_path):
+    """Reduced plant (no camera): the worst run (largest tilt among those not recovered) is drawn in the
+    side view from its own log into worst.gif, one frame every 2 control periods of 20 ms (25 frames/s),
+    and both reports link it."""
+    from PIL import Image
+
+    data = yaml.safe_load((ROOT / "scenarios/robustness.yaml").read_text())
+    data["robot"] = str(ROOT / "configs/robots/pepper.yaml")
+    data["controller"] = str(ROOT / "configs/controllers/paper.yaml")
+    data["duration"] = 1.5
+    random = data["campaign"]["random"]
+    random.update(runs=2, paired_nominal=False)
+    random["sample"]["pushes.0.force"]["polar"]["magnitude"] = {"uniform": [150.0, 160.0]}  # beyond the limit
+    path = tmp_path / "rob.yaml"
+    path.write_text(yaml.safe_dump(data))
+    sc = load_scenario(path)
+    out = tmp_path / "out"
+    summaries = run_campaign(sc.data, path, sc.spec.campaign, out, "reduced", progress=False, workers=1)
+    failed = [s for s in summaries if not s["recovered"]]
+    assert failed, "a push of 150 N for 0.2 s must not be recovered"
+    worst = max(failed, key=lambda s: s["psi_max"])
+    with Image.open(out / "worst.gif") as gif:
+        n_frames = gif.n_frames
+    with np.load(out / "runs" / worst["run"] / "log.npz") as log:
+        samples = len(log["t"])
+    assert n_frames > 1 and n_frames == len(range(0, samples, 2))
+    report = (out / "report.md").read_text()
+    assert f"**{worst['run']}**" in report and "[worst.gif](worst.gif)" in report
+    assert '<a href="worst.gif">worst.gif</a>' in (out / "report.html").read_text()

@@ -631,8 +631,9 @@ def run_campaign(
     _execute(execute_run_recorded, payloads, n_workers, address, record, progress, name, len(runs), len(done))
     summaries = [{"reused": False, **done[run.name]} for run, _ in runs if run.name in done]
     video_note = None
-    if spec.report == "robustness" and backend == "pybullet":
-        video_note = _render_worst(runs, resolved, summaries, backend, out_dir)
+    if spec.report == "robustness":
+        animate = _render_worst if backend == "pybullet" else _animate_worst
+        video_note = animate(runs, resolved, summaries, backend, out_dir)
     write_campaign_report(summaries, spec, scenario_data, out_dir, source=path, note=video_note)
     return summaries
 
@@ -640,17 +641,23 @@ def run_campaign(
 WORST_VIDEO = "worst.gif"
 
 
+def _worst_run(summaries: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The worst run of a robustness campaign: the largest tilt ``psi_max`` (rad) among the runs not
+    recovered, faults aside; None if every run recovered."""
+    bad = [s for s in summaries if not s.get("recovered") and not s.get("error")]
+    return max(bad, key=lambda s: s.get("psi_max") or 0.0) if bad else None
+
+
 def _render_worst(runs, resolved, summaries: list[dict[str, Any]], backend: str, out: Path) -> str:
-    """Re-run the worst run of a PyBullet robustness campaign (the largest tilt among those not
-    recovered, faults aside) with the plant's camera and write ``out/worst.gif`` (the robot itself, 3-D);
-    the simulation is deterministic, so it is the run of the campaign. Returns the report's note."""
+    """Re-run the worst run of a PyBullet robustness campaign (:func:`_worst_run`) with the plant's
+    camera and write ``out/worst.gif`` (the robot itself, 3-D); the simulation is deterministic, so it
+    is the run of the campaign. Returns the report's note."""
     from toolbox.experiments.runner import run_scenario
     from toolbox.reports.animation import write_frames
 
-    bad = [s for s in summaries if not s.get("recovered") and not s.get("error")]
-    if not bad:
+    worst = _worst_run(summaries)
+    if worst is None:
         return "No run failed to recover: no worst-run animation."
-    worst = max(bad, key=lambda s: s.get("psi_max") or 0.0)
     scenario = next(sc for (run, _), sc in zip(runs, resolved, strict=True) if run.name == worst["run"])
     fps = 12.5
     try:
@@ -661,9 +668,43 @@ def _render_worst(runs, resolved, summaries: list[dict[str, Any]], backend: str,
     same = result.summary.get("psi_max") == worst.get("psi_max")
     return (
         f"Worst run **{worst['run']}** (ψ_max {worst.get('psi_max', 0):.3f} rad) animated in 3-D from "
-        f"PyBullet's camera: `{WORST_VIDEO}`"
+        f"PyBullet's camera: [{WORST_VIDEO}]({WORST_VIDEO})"
         + ("" if same else " (the re-run differs from the campaign's run: the animation is indicative)")
         + "."
+    )
+
+
+def _animate_worst(runs, resolved, summaries: list[dict[str, Any]], backend: str, out: Path) -> str:
+    """The side-view animation (:func:`toolbox.reports.animation.render_video`: the two-mass model of
+    the plant's robot along the tilt direction) of the worst run (:func:`_worst_run`) of a robustness
+    campaign on a plant without a camera, into ``out/worst.gif``, drawn from the run's own
+    ``log.npz`` (re-run only when that log is missing). Returns the report's note."""
+    import numpy as np
+
+    from toolbox.experiments.runner import run_scenario
+    from toolbox.model.robot import Robot
+    from toolbox.reports.animation import render_video
+
+    worst = _worst_run(summaries)
+    if worst is None:
+        return "No run failed to recover: no worst-run animation."
+    scenario = next(sc for (run, _), sc in zip(runs, resolved, strict=True) if run.name == worst["run"])
+    log_path = out / "runs" / worst["run"] / "log.npz"
+    try:
+        if log_path.is_file():
+            with np.load(log_path) as npz:
+                log = {k: npz[k] for k in npz.files}
+            source = "its log"
+        else:
+            log = run_scenario(scenario, backend=backend, mpcs=mpcs_for(scenario)).log
+            source = "a re-run (its log was missing)"
+        render_video(log, worst, Robot(scenario.simulated_robot_config), out / WORST_VIDEO)
+    except Exception as exc:  # noqa: BLE001 -- the report says so; the campaign's results stand
+        return f"The worst run ({worst['run']}) could not be animated: {type(exc).__name__}: {exc}"
+    return (
+        f"Worst run **{worst['run']}** (ψ_max {worst.get('psi_max', 0):.3f} rad) animated in a side view "
+        f"of the plant's two-mass model along the tilt direction, from {source}: "
+        f"[{WORST_VIDEO}]({WORST_VIDEO})."
     )
 
 

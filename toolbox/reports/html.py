@@ -3,12 +3,24 @@
 from __future__ import annotations
 
 import base64
+import re
+
+_LINK = re.compile(r"(?<!!)\[([^\]]+)\]\(([^)\s]+)\)")
+"""An inline Markdown link ``[text](target)`` (not an image)."""
+
+
+def _inline(text: str) -> str:
+    """A line's inline Markdown links as HTML anchors (targets relative to the report's folder)."""
+    return _LINK.sub(lambda m: f'<a href="{m.group(2)}">{m.group(1)}</a>', text)
 
 
 def markdown_html(md: str, figs: dict[str, bytes]) -> str:
-    """A self-contained HTML version of the Markdown report (tables and figures embedded)."""
+    """A self-contained HTML version of the Markdown report (tables and figures embedded; inline links,
+    e.g. to an animation beside the report, become anchors)."""
     body, in_table = [], False
     for line in md.splitlines():
+        if not line.startswith("!["):
+            line = _inline(line)
         if line.startswith("|"):
             cells = [c.strip() for c in line.strip("|").split("|")]
             if set("".join(cells)) <= set("-: "):
