@@ -363,3 +363,26 @@ def test_missing_file_and_bad_yaml(tmp_path):
     bad.write_text("links: [1, 2\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_link_table(bad)
+
+
+def test_moved_wheels_touch_the_ground_where_asked_from_the_moved_base_com():
+    """moved_wheels: the geometry of the new table (CoMs recomputed from every link) has its contacts at
+    the asked positions relative to its own base CoM, which moved with the wheels' masses; heights,
+    masses and headings unchanged. Bad names are a ValueError naming the wheels."""
+    from toolbox.model.kinematics import moved_wheels
+
+    table = load_link_table(DEFAULT_LINKS_PATH)
+    before = base_geometry(table, "StandInit")
+    asked = {"front_left": (0.0975, 0.165), "front_right": (0.0775, -0.15), "back": (-0.18, 0.01)}
+    after = base_geometry(moved_wheels(table, "StandInit", asked), "StandInit")
+    for w, xy in asked.items():
+        assert after.wheel_positions_from_base_com()[w] == pytest.approx(xy, abs=1e-12)
+        assert after.wheel_contacts[w][2] == pytest.approx(0.0, abs=1e-12)
+        assert after.wheel_headings[w] == before.wheel_headings[w]
+    wheel_mass = sum(table.links[link].mass for link in table.wheel_links().values())
+    moved = sum(after.wheel_contacts[w][:2] - before.wheel_contacts[w][:2] for w in asked) / 3
+    shift = after.base_com[:2] - before.base_com[:2]
+    assert shift == pytest.approx(wheel_mass * moved / before.m_b, abs=1e-12)
+    assert (after.m_b, after.l, after.h) == pytest.approx((before.m_b, before.l, before.h), abs=1e-12)
+    with pytest.raises(ValueError, match="must name the wheels"):
+        moved_wheels(table, "StandInit", {"front_left": (0.1, 0.1)})

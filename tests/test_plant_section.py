@@ -177,6 +177,52 @@ def test_pybullet_plant_takes_mass_and_com_overrides_and_refuses_the_rest():
         _scenario({"robot_overrides": {"wheels": {"radius": 0.08}}}, backend="pybullet")
 
 
+def test_pybullet_plant_stands_on_overridden_wheel_positions():
+    """Wheels moved for the plant (by up to 1 cm) are where PyBullet's wheels touch the ground: after
+    settling, each contact point PyBullet reports, relative to the simulated base CoM (the base body's
+    inertial origin: Tibia and the three wheels lumped) in the base frame, is the overridden position,
+    and the contact normal forces carry the weight with their centre of pressure under the whole-body
+    CoM of PyBullet's bodies (statics); the controller's model keeps its wheels."""
+    pytest.importorskip("pybullet")
+    from toolbox.experiments.runner import plant_robot, scenario_plant_options
+
+    moved = {"front_left": [0.0975, 0.155], "front_right": [0.0875, -0.163], "back": [-0.1725, 0.01]}
+    sc = _scenario({"robot_overrides": {"wheels": {"positions": moved}}}, backend="pybullet")
+    assert sc.robot_config.wheels.positions["front_left"] == (0.0875, 0.155)
+    plant = registry.make_plant(
+        "pybullet", plant_robot(sc), estimator=False, **scenario_plant_options(sc, "pybullet")
+    )
+    try:
+        plant.reset()
+        p, cid = plant._p, plant._cid
+        com, _ = p.getBasePositionAndOrientation(plant._body, physicsClientId=cid)
+        R = plant._base_link_pose()[:3, :3]  # the base (Tibia) frame: yaw 0, flat
+        contacts = p.getContactPoints(plant._body, plant._plane, physicsClientId=cid)
+        points = [np.asarray(c[6]) for c in contacts if c[9] > 1e-6]  # on the ground, loaded
+        forces = [c[9] for c in contacts if c[9] > 1e-6]
+        links = range(-1, p.getNumJoints(plant._body, physicsClientId=cid))
+        masses = [p.getDynamicsInfo(plant._body, i, physicsClientId=cid)[0] for i in links]
+        coms = [
+            np.asarray(com if i == -1 else p.getLinkState(plant._body, i, physicsClientId=cid)[0])
+            for i in links
+        ]
+        whole = sum(m * c for m, c in zip(masses, coms, strict=True)) / sum(masses)  # PyBullet's bodies
+    finally:
+        plant.close()
+    found = [(R.T @ (q - np.asarray(com)))[:2] for q in points]
+    assert len(found) >= 3
+    for name, xy in moved.items():  # every contact lies at one of the three wheels (same sphere: one point)
+        near = [f for f in found if np.linalg.norm(f - xy) < 0.01]
+        assert near, (name, found)
+        assert np.linalg.norm(np.mean(near, axis=0) - xy) < 5e-4, (name, near)
+    assert all(min(np.linalg.norm(f - np.array(xy)) for xy in moved.values()) < 5e-4 for f in found)
+    weight = sum(forces)
+    model = sc.simulated_robot_config
+    assert weight == pytest.approx((model.base.mass + model.upper_body.mass) * model.gravity, rel=3e-3)
+    centre = sum(f * q for f, q in zip(forces, found, strict=True)) / weight  # centre of pressure
+    assert np.linalg.norm(centre - (R.T @ (whole - np.asarray(com)))[:2]) < 1e-3  # under the whole CoM
+
+
 def test_observation_dropouts_repeat_the_previous_observation_at_the_given_rate(monkeypatch):
     """With observation_dropout p, the controller gets the previous observation again on a fraction p of
     the periods (binomial bounds), and the same seed drops the same periods."""

@@ -18,7 +18,8 @@
 Each backend takes its own options; the section is validated whole at load (one line naming the field),
 whichever backend runs. ``robot_overrides`` change the reduced plant's two-mass model; on the PyBullet
 plant, whose bodies come from the URDF's link table, the masses and CoM heights of the two bodies may be
-overridden (every link of a body scaled and lifted, :func:`toolbox.model.kinematics.scaled_bodies`);
+overridden (every link of a body scaled and lifted, :func:`toolbox.model.kinematics.scaled_bodies`), and
+the wheel positions (the wheel joints moved, :func:`toolbox.model.kinematics.moved_wheels`);
 other overrides are refused there (:meth:`PlantSpec.check_pybullet_overrides`). Its own module so that
 :mod:`toolbox.experiments.scenario` validates it without importing a simulator.
 """
@@ -126,21 +127,27 @@ class PlantSpec(_Strict):
     def options(self, backend: str) -> dict[str, Any]:
         """The plant factory's options for ``backend`` (:func:`toolbox.plants.registry.make_plant`).
 
-        Raises ConfigError if ``robot_overrides`` are asked of the PyBullet plant (its bodies are the
-        URDF's: changing them there is not implemented)."""
+        Raises ConfigError if ``robot_overrides`` ask of the PyBullet plant what it cannot take
+        (:meth:`check_pybullet_overrides`)."""
         if backend == "pybullet":
             self.check_pybullet_overrides()
         return self._backend_options(backend)
 
     def check_pybullet_overrides(self) -> None:
         """ConfigError if ``robot_overrides`` change what the PyBullet plant cannot: it scales and lifts
-        its two bodies (masses and CoM heights, :func:`toolbox.model.kinematics.scaled_bodies`), the rest
-        of its geometry is the URDF's."""
-        allowed = {"base": {"mass", "com_height"}, "upper_body": {"mass", "com_height"}}
+        its two bodies (masses and CoM heights, :func:`toolbox.model.kinematics.scaled_bodies`) and
+        moves its wheels (``wheels.positions``, :func:`toolbox.model.kinematics.moved_wheels`; the
+        edges follow from them), the rest of its geometry is the URDF's."""
+        allowed = {
+            "base": {"mass", "com_height"},
+            "upper_body": {"mass", "com_height"},
+            "wheels": {"positions"},
+        }
         for key, value in self.robot_overrides.items():
             fields = set(value) if isinstance(value, dict) else {None}
             if key not in allowed or not fields <= allowed[key]:
                 raise ConfigError(
                     f"plant.robot_overrides.{key}: the pybullet backend takes overrides of base and "
-                    "upper_body mass and com_height only (the rest is the URDF's); use the reduced one"
+                    "upper_body mass and com_height and of wheels.positions only (the rest is the "
+                    "URDF's); use the reduced one"
                 )

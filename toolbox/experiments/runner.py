@@ -104,17 +104,21 @@ def scenario_plant_options(
 
 def _body_scaling(scenario: Scenario, options: dict[str, Any]) -> dict[str, Any]:
     """The PyBullet plant's config with the two bodies scaled and lifted as the plant's robot config
-    differs from the model's (masses as ratios, CoM heights as differences)."""
+    differs from the model's (masses as ratios, CoM heights as differences), and its wheels placed at
+    the plant's wheel positions when they differ from the model's."""
     from toolbox.plants.pybullet.options import PybulletPlantConfig
 
     model, plant = scenario.robot_config, scenario.plant_robot_config
     config = options.get("config") or PybulletPlantConfig()
+    wheels = plant.wheels.positions
+    moved = {w: tuple(float(v) for v in xy) for w, xy in wheels.items()}
     return {
         "config": config.replaced(
             base_mass_scale=plant.base.mass / model.base.mass,
             base_com_shift=plant.base.com_height - model.base.com_height,
             upper_body_mass_scale=plant.upper_body.mass / model.upper_body.mass,
             upper_body_com_shift=plant.upper_body.com_height - model.upper_body.com_height,
+            wheel_positions=None if wheels == model.wheels.positions else moved,
         )
     }
 

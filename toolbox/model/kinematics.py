@@ -406,3 +406,44 @@ def scaled_bodies(
             inertia=inertia,
         )
     return dataclasses.replace(table, links=links, _parent_joint={})
+
+
+def moved_wheels(
+    table: LinkTable,
+    posture: Mapping[str, float] | str | None,
+    positions: Mapping[str, Iterable[float]],
+) -> LinkTable:
+    """A copy of ``table`` whose wheels touch the ground at ``positions``: toolbox wheel name → contact
+    point (x, y), m, relative to the ground projection of the base CoM, in the base frame (the
+    convention of :attr:`~toolbox.model.config.RobotConfig.wheels`), as :func:`base_geometry` then
+    finds them in ``posture``.
+
+    Each wheel's joint origin is moved horizontally (in the root frame of the posture, so that the
+    wheel stays at its height and keeps its heading); its link moves with it, mass, inertia and shape
+    included. The base CoM (root + wheels) moves with the wheels' masses, so the moves solve
+    ``Δ_i − (Σ_j m_j Δ_j) / m_b = e_i`` (``e_i`` the wanted change of wheel *i* relative to the CoM):
+    ``Σ_j m_j Δ_j = Σ_j m_j e_j / (1 − Σ_j m_j / m_b)``. Raises ValueError if the names are not the
+    table's wheels or a position is not two finite numbers."""
+    import dataclasses
+
+    wheels = table.wheel_links()
+    if set(positions) != set(wheels):
+        raise ValueError(f"wheel positions must name the wheels {sorted(wheels)}, got {sorted(positions)}")
+    target = {w: np.asarray(list(v), dtype=float) for w, v in positions.items()}
+    for w, v in target.items():
+        if v.shape != (2,) or not np.all(np.isfinite(v)):
+            raise ValueError(f"wheel position {w!r} must be two finite numbers (x, y) in m, got {v.tolist()}")
+    geometry = base_geometry(table, posture)
+    now = geometry.wheel_positions_from_base_com()
+    error = {w: target[w] - now[w] for w in wheels}
+    masses = {w: table.links[link].mass for w, link in wheels.items()}
+    moment = sum(masses[w] * error[w] for w in wheels) / (1.0 - sum(masses.values()) / geometry.m_b)
+    frames = forward_kinematics(table, _posture_values(table, posture))
+    joints = dict(table.joints)
+    for w in wheels:
+        delta = error[w] + moment / geometry.m_b
+        joint = table.joints[table.mobile_base.wheel_joints[w]]
+        in_parent = frames[joint.parent][:3, :3].T @ np.array([delta[0], delta[1], 0.0])
+        xyz = tuple(float(v) for v in np.asarray(joint.origin_xyz, float) + in_parent)
+        joints[joint.name] = dataclasses.replace(joint, origin_xyz=xyz)
+    return dataclasses.replace(table, joints=joints, _parent_joint={})

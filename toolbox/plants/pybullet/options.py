@@ -10,6 +10,7 @@ from pydantic import Field, StrictBool, StrictInt, StrictStr, model_validator
 from toolbox.model.strict import FiniteFloat, StrictOptions
 
 LEG_JOINTS = ("HipRoll", "HipPitch", "KneePitch")
+MAX_WHEEL_COORDINATE = 0.5  # m, |x| and |y| of a wheel position (wheel_positions)
 
 
 
@@ -65,6 +66,12 @@ class PybulletPlantConfig(StrictOptions):
             posture; ±0.1 m for the base, ±0.2 m for the upper body):
             :func:`toolbox.model.kinematics.scaled_bodies`. A scenario's ``plant.robot_overrides`` of
             the masses and CoM heights become these.
+        wheel_positions: the wheels' ground contact points, toolbox wheel name → (x, y), m, from the
+            ground projection of the base CoM in the base frame (as in the robot config), each
+            coordinate within ±0.5 m; None: the link table's. The wheel joints of the table are moved
+            horizontally, their links with them (:func:`toolbox.model.kinematics.moved_wheels`), so
+            the simulated support triangle is this one. A scenario's ``plant.robot_overrides`` of
+            ``wheels.positions`` become this.
         slope_angle: angle α of the ground plane to the horizontal, rad, in [0, 20°]: the world frame
             is the slope's (the ground plane z = 0, gravity g (sin α cos β, sin α sin β, −cos α)),
             which is a tilted plane seen from the slope; the IMU measures the true specific force.
@@ -102,6 +109,7 @@ class PybulletPlantConfig(StrictOptions):
     base_com_shift: FiniteFloat = Field(default=0.0, ge=-0.1, le=0.1)
     upper_body_mass_scale: FiniteFloat = Field(default=1.0, gt=0.0, le=10.0)
     upper_body_com_shift: FiniteFloat = Field(default=0.0, ge=-0.2, le=0.2)
+    wheel_positions: dict[StrictStr, tuple[FiniteFloat, FiniteFloat]] | None = None
     slope_angle: FiniteFloat = Field(default=0.0, ge=0.0, le=math.radians(20.0))
     slope_direction: FiniteFloat = Field(default=0.0, ge=-2 * math.pi, le=2 * math.pi)
 
@@ -111,6 +119,12 @@ class PybulletPlantConfig(StrictOptions):
             raise ValueError(
                 f"ik_joints must be distinct names among {list(LEG_JOINTS)}, got {self.ik_joints!r}"
             )
+        for wheel, xy in (self.wheel_positions or {}).items():
+            if not all(abs(v) <= MAX_WHEEL_COORDINATE for v in xy):
+                raise ValueError(
+                    f"wheel_positions.{wheel} = {list(xy)} m: each coordinate must be within "
+                    f"±{MAX_WHEEL_COORDINATE} m of the base CoM"
+                )
         for name in ("joint_time_constant", "acceleration_window", "estimator_period"):
             if getattr(self, name) < self.timestep:
                 raise ValueError(

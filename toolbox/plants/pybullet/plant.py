@@ -105,6 +105,7 @@ from toolbox.model.kinematics import (
     load_link_table,
     make_transform,
     mass_center,
+    moved_wheels,
     point_in_frame,
     scaled_bodies,
 )
@@ -181,6 +182,11 @@ class PybulletPlant(UpperBodyIk, PlantSensors, WheelTraction, PlantTruth):
             upper_body_mass_scale=cfg.upper_body_mass_scale,
             upper_body_com_shift=cfg.upper_body_com_shift,
         )
+        if cfg.wheel_positions is not None:
+            try:
+                self.table = moved_wheels(self.table, posture, cfg.wheel_positions)
+            except ValueError as exc:
+                raise ConfigError(f"wheel_positions: {exc}") from None
         self.posture = posture
         self.geometry = base_geometry(self.table, posture)
         names = set(self.table.mobile_base.wheel_joints)
