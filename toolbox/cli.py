@@ -23,6 +23,8 @@ from pathlib import Path
 from toolbox.exceptions import ToolboxError
 
 EXIT_USAGE = 2
+CAMPAIGN_OUTPUTS = ("report.md", "report.html", "report.png", "robustness.png", "worst.gif", "results.json")
+"""The files a campaign may write beside its ``runs/`` folder (which ones depends on its report)."""
 VIDEO_FPS_3D = 12.5  # frames/s of a --view 3d video (one picture every 4 control periods of 20 ms)
 
 
@@ -276,7 +278,8 @@ def _run_campaign(scenario, out: Path, args: argparse.Namespace) -> int:
             ratio = (cell.get("ratio") or {}).get("ratio")
             ratio_text = "-" if ratio is None else f"{ratio:.2f}"
             print(f"  {'':<24} largest recovered push {force}, recovery ratio {ratio_text}")
-    print(f"  wrote {out / 'report.md'}, {out / 'report.png'}, {out / 'results.json'}, {out / 'runs'}/")
+    written = [out / n for n in CAMPAIGN_OUTPUTS if (out / n).exists()]  # the report kind's own files
+    print(f"  wrote {', '.join(str(f) for f in written)}, {out / 'runs'}/")
     return 0
 
 

@@ -633,6 +633,7 @@ def run_campaign(
     video_note = None
     if spec.report == "robustness":
         animate = _render_worst if backend == "pybullet" else _animate_worst
+        (out_dir / WORST_VIDEO).unlink(missing_ok=True)  # a previous invocation's worst run
         video_note = animate(runs, resolved, summaries, backend, out_dir)
     write_campaign_report(summaries, spec, scenario_data, out_dir, source=path, note=video_note)
     return summaries
