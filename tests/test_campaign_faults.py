@@ -97,6 +97,34 @@ def test_a_worker_that_dies_is_recorded_and_the_other_runs_finish(tmp_path, faul
     assert all(s["outcome"] == "recovered" for s in summaries if not s.get("error"))
 
 
+def test_mpcs_that_cannot_be_built_fault_their_runs_not_the_2_worker_campaign(tmp_path, monkeypatch):
+    """The MPCs are condensed once in the campaign's process before a 2-worker pool forks; a
+    configuration whose build raises faults its own runs (recorded, in the workers) and the others run."""
+    from toolbox.exceptions import ModelError
+    from toolbox.experiments import campaign
+
+    built = campaign.mpcs_for
+
+    def mpcs_for(scenario, *args):
+        if scenario.spec.pushes[0].force[0] == BAD_FORCE:
+            raise ModelError("the QP Hessian's condition number exceeds the limit")
+        return built(scenario, *args)
+
+    monkeypatch.setattr(campaign, "mpcs_for", mpcs_for)
+    data = yaml.safe_load(_campaign(tmp_path, [40.0, BAD_FORCE, 50.0]).read_text())
+    data["backend"] = "reduced"
+    path = tmp_path / "build.yaml"
+    path.write_text(yaml.safe_dump(data))
+    sc = load_scenario(path)
+    summaries = run_campaign(sc.data, path, sc.spec.campaign, tmp_path / "out", "reduced", False, workers=2)
+    by = {s["run"]: s for s in summaries}
+    assert len(by) == 3
+    bad = [s for s in summaries if s.get("error")]
+    assert [s["run"] for s in bad] == [r for r in by if "force77" in r]
+    assert bad[0]["error"] == "ModelError: the QP Hessian's condition number exceeds the limit"
+    assert all(s["outcome"] == "recovered" for s in summaries if not s.get("error"))
+
+
 def test_a_random_campaign_interrupted_by_sigint_resumes_without_redoing_or_blaming(tmp_path):
     """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) stops a 2-worker random
     campaign; no run is recorded as a fault, and the rerun reuses every finished run and does the rest."""

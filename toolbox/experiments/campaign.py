@@ -718,7 +718,9 @@ def _warm_mpcs(payloads: list[dict[str, Any]], resolved, runs, n_workers: int, a
     """Condense the MPCs of every configuration the payloads run, in this process, before a local pool
     of forked workers starts: the workers inherit them (copy-on-write), so the set-up is paid once per
     configuration instead of once per worker. Nothing to do for one worker (it runs here), on Dask, or
-    where workers are spawned (they would not inherit)."""
+    where workers are spawned (they would not inherit). A configuration whose MPCs cannot be built
+    (an exception) is left to its runs: each then fails in its worker and is recorded as a fault, as
+    without this warm-up, instead of the exception stopping the campaign here."""
     import multiprocessing
 
     if n_workers < 2 or address is not None or len(payloads) < 2:
@@ -730,7 +732,10 @@ def _warm_mpcs(payloads: list[dict[str, Any]], resolved, runs, n_workers: int, a
     todo = {p["run"]["name"] for p in payloads}
     for (run, _), sc in zip(runs, resolved, strict=True):
         if run.name in todo and run.recovery is None:
-            mpcs_for(sc)  # cached by configuration: one build per distinct robot and controller
+            try:
+                mpcs_for(sc)  # cached by configuration: one build per distinct robot and controller
+            except Exception:  # noqa: BLE001 -- the runs' own builds fail again and record it as a fault
+                continue
 
 
 def _execute(
