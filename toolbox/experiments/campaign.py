@@ -612,6 +612,7 @@ def run_campaign(
         )
     n_workers = workers or spec.workers or os.cpu_count() or 1
     address = dask or spec.dask
+    _warm_mpcs(payloads, resolved, runs, n_workers, address)
 
     def store(c: dict[str, Any]) -> None:
         cal_done[c["key"]] = c
@@ -630,8 +631,10 @@ def run_campaign(
     _execute(execute_run_recorded, payloads, n_workers, address, record, progress, name, len(runs), len(done))
     summaries = [{"reused": False, **done[run.name]} for run, _ in runs if run.name in done]
     video_note = None
-    if spec.report == "robustness" and backend == "pybullet":
-        video_note = _render_worst(runs, resolved, summaries, backend, out_dir)
+    if spec.report == "robustness":
+        animate = _render_worst if backend == "pybullet" else _animate_worst
+        (out_dir / WORST_VIDEO).unlink(missing_ok=True)  # a previous invocation's worst run
+        video_note = animate(runs, resolved, summaries, backend, out_dir)
     write_campaign_report(summaries, spec, scenario_data, out_dir, source=path, note=video_note)
     return summaries
 
@@ -639,17 +642,23 @@ def run_campaign(
 WORST_VIDEO = "worst.gif"
 
 
+def _worst_run(summaries: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The worst run of a robustness campaign: the largest tilt ``psi_max`` (rad) among the runs not
+    recovered, faults aside; None if every run recovered."""
+    bad = [s for s in summaries if not s.get("recovered") and not s.get("error")]
+    return max(bad, key=lambda s: s.get("psi_max") or 0.0) if bad else None
+
+
 def _render_worst(runs, resolved, summaries: list[dict[str, Any]], backend: str, out: Path) -> str:
-    """Re-run the worst run of a PyBullet robustness campaign (the largest tilt among those not
-    recovered, faults aside) with the plant's camera and write ``out/worst.gif`` (the robot itself, 3-D);
-    the simulation is deterministic, so it is the run of the campaign. Returns the report's note."""
+    """Re-run the worst run of a PyBullet robustness campaign (:func:`_worst_run`) with the plant's
+    camera and write ``out/worst.gif`` (the robot itself, 3-D); the simulation is deterministic, so it
+    is the run of the campaign. Returns the report's note."""
     from toolbox.experiments.runner import run_scenario
     from toolbox.reports.animation import write_frames
 
-    bad = [s for s in summaries if not s.get("recovered") and not s.get("error")]
-    if not bad:
+    worst = _worst_run(summaries)
+    if worst is None:
         return "No run failed to recover: no worst-run animation."
-    worst = max(bad, key=lambda s: s.get("psi_max") or 0.0)
     scenario = next(sc for (run, _), sc in zip(runs, resolved, strict=True) if run.name == worst["run"])
     fps = 12.5
     try:
@@ -660,15 +669,73 @@ def _render_worst(runs, resolved, summaries: list[dict[str, Any]], backend: str,
     same = result.summary.get("psi_max") == worst.get("psi_max")
     return (
         f"Worst run **{worst['run']}** (ψ_max {worst.get('psi_max', 0):.3f} rad) animated in 3-D from "
-        f"PyBullet's camera: `{WORST_VIDEO}`"
+        f"PyBullet's camera: [{WORST_VIDEO}]({WORST_VIDEO})"
         + ("" if same else " (the re-run differs from the campaign's run: the animation is indicative)")
         + "."
+    )
+
+
+def _animate_worst(runs, resolved, summaries: list[dict[str, Any]], backend: str, out: Path) -> str:
+    """The side-view animation (:func:`toolbox.reports.animation.render_video`: the two-mass model of
+    the plant's robot along the tilt direction) of the worst run (:func:`_worst_run`) of a robustness
+    campaign on a plant without a camera, into ``out/worst.gif``, drawn from the run's own
+    ``log.npz`` (re-run only when that log is missing). Returns the report's note."""
+    import numpy as np
+
+    from toolbox.experiments.runner import run_scenario
+    from toolbox.model.robot import Robot
+    from toolbox.reports.animation import render_video
+
+    worst = _worst_run(summaries)
+    if worst is None:
+        return "No run failed to recover: no worst-run animation."
+    scenario = next(sc for (run, _), sc in zip(runs, resolved, strict=True) if run.name == worst["run"])
+    log_path = out / "runs" / worst["run"] / "log.npz"
+    try:
+        if log_path.is_file():
+            with np.load(log_path) as npz:
+                log = {k: npz[k] for k in npz.files}
+            source = "its log"
+        else:
+            log = run_scenario(scenario, backend=backend, mpcs=mpcs_for(scenario)).log
+            source = "a re-run (its log was missing)"
+        render_video(log, worst, Robot(scenario.simulated_robot_config), out / WORST_VIDEO)
+    except Exception as exc:  # noqa: BLE001 -- the report says so; the campaign's results stand
+        return f"The worst run ({worst['run']}) could not be animated: {type(exc).__name__}: {exc}"
+    return (
+        f"Worst run **{worst['run']}** (ψ_max {worst.get('psi_max', 0):.3f} rad) animated in a side view "
+        f"of the plant's two-mass model along the tilt direction, from {source}: "
+        f"[{WORST_VIDEO}]({WORST_VIDEO})."
     )
 
 
 RUNNING_MARKER = ".running"
 """A run folder's marker while a worker runs it (removed at its end): after a worker process died,
 it tells the runs that had started (suspects) from those that were only queued."""
+
+
+def _warm_mpcs(payloads: list[dict[str, Any]], resolved, runs, n_workers: int, address: str | None) -> None:
+    """Condense the MPCs of every configuration the payloads run, in this process, before a local pool
+    of forked workers starts: the workers inherit them (copy-on-write), so the set-up is paid once per
+    configuration instead of once per worker. Nothing to do for one worker (it runs here), on Dask, or
+    where workers are spawned (they would not inherit). A configuration whose MPCs cannot be built
+    (an exception) is left to its runs: each then fails in its worker and is recorded as a fault, as
+    without this warm-up, instead of the exception stopping the campaign here."""
+    import multiprocessing
+
+    if n_workers < 2 or address is not None or len(payloads) < 2:
+        return
+    if multiprocessing.get_start_method(allow_none=True) not in (None, "fork"):
+        return
+    if multiprocessing.get_start_method() != "fork":
+        return
+    todo = {p["run"]["name"] for p in payloads}
+    for (run, _), sc in zip(runs, resolved, strict=True):
+        if run.name in todo and run.recovery is None:
+            try:
+                mpcs_for(sc)  # cached by configuration: one build per distinct robot and controller
+            except Exception:  # noqa: BLE001 -- the runs' own builds fail again and record it as a fault
+                continue
 
 
 def _execute(
