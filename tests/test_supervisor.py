@@ -389,3 +389,15 @@ def test_tilt_exit_rate_keeps_tilt_until_the_rate_has_dropped():
 
     with pytest.raises(ValidationError, match="tilt_exit_rate"):
         SupervisorConfig.model_validate({**CFG.model_dump(), "tilt_exit_rate": CFG.psi_dot_direct + 1})
+
+
+def test_landing_goes_back_to_tilt_when_pushed_over():
+    """With tilt_push_margin 7.5, landing re-enters tilt when ψ̈ exceeds passive + 7.5 (with ψ above the
+    detection angle) although ψ̇ < ψ̇_l and the prediction is safe; without ψ̈ or below it, it stays."""
+    cfg = CFG.model_copy(update={"external_force_margin": None, "tilt_push_margin": 7.5})
+    sup, _ = make(SAFE, cfg=cfg)
+    assert sup.update(0.0, 0.02, 0.3, "front", psi_ddot=0.0).state == LANDING
+    assert sup.update(0.02, 0.02, 0.3, "front", psi_ddot=4.4).state == LANDING
+    assert sup.update(0.04, 0.02, 0.3, "front").state == LANDING
+    d = sup.update(0.06, 0.02, 0.3, "front", psi_ddot=4.6)
+    assert d.state == TILT and "tilt_push_margin" in d.reason

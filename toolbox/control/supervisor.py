@@ -234,7 +234,7 @@ class Supervisor:
             self.axis = axis
         if self.state == TILT:
             return self._from_tilt(t, psi, psi_dot)
-        return self._from_landing(t, psi, psi_dot)
+        return self._from_landing(t, psi, psi_dot, psi_ddot)
 
     # ------------------------------------------------------------------------------------------------
 
@@ -309,13 +309,26 @@ class Supervisor:
             pred, f"{_describe(pred)}" + ("" if not pred.touchdown else f", |.| > psi_dot_lim {lim:.2f}")
         )
 
-    def _from_landing(self, t: float, psi: float, psi_dot: float) -> SupervisorDecision:
+    def _from_landing(
+        self, t: float, psi: float, psi_dot: float, psi_ddot: float | None = None
+    ) -> SupervisorDecision:
         cfg = self.cfg
         pred = self.estimator(self.axis).predict(psi, psi_dot) if self.axis is not None else None
         if psi > cfg.tilt_detection_angle and pred is not None:
             bound = cfg.psi_dot_impact_limit + self.retilt_rate_margin
             gate = f"psi {psi:.4f} > tilt_detection_angle {cfg.tilt_detection_angle:.4f}"
-            if psi_dot > cfg.psi_dot_direct:
+            push = cfg.tilt_push_margin
+            passive = (
+                self.estimator(self.axis).tilt_acceleration(psi)
+                if push is not None and psi_ddot is not None
+                else None
+            )
+            if passive is not None and psi_ddot > passive + push:
+                why = (
+                    f"psi_ddot {psi_ddot:.2f} > passive {passive:.2f} + tilt_push_margin {push:.2f}: "
+                    "pushed over"
+                )
+            elif psi_dot > cfg.psi_dot_direct:
                 why = f"psi_dot {psi_dot:.2f} > psi_dot_l {cfg.psi_dot_direct:.2f}"
             elif not pred.touchdown:
                 why = _describe(pred)

@@ -405,10 +405,10 @@ class SupervisorConfig(_Strict):
         default=None,
         gt=0.0,
         le=1e3,
-        description="rad/s²: from no_tilt, a detected tilt whose measured ψ̈ exceeds the estimator's "
-        "gravity-only tilt acceleration by more than this goes to tilt at once (a push strong enough to "
-        "tip the robot still acts; the impact prediction assumes it has ended); null (default, the "
-        "paper): not checked.",
+        description="rad/s²: from no_tilt or landing, a detected tilt whose measured ψ̈ exceeds the "
+        "estimator's gravity-only tilt acceleration by more than this goes to tilt at once (a push strong "
+        "enough to tip the robot still acts; the impact prediction assumes it has ended); null (default, "
+        "the paper): not checked.",
     )
     impact_estimator: Literal["paper", "exact_rotation"] = Field(
         default="paper", description="'paper': (28)–(31); 'exact_rotation': from the exact model (3)."
