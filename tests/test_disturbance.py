@@ -30,16 +30,19 @@ def _ctrl(**disturbance):
 
 def test_residual_is_the_tilt_relation_about_every_axis(robot):
     """The observer's residual (constants written out, for the C export) against (7) as the model
-    writes it (CasADi expression), on random states and yaws about each axis."""
+    writes it (CasADi expression), on random states and yaws about each axis, the accelerations along
+    the tilt direction clipped to the robot's base acceleration limit."""
     obs = TiltDisturbanceObserver(robot, _ctrl(hold=0.2))
     rng = np.random.default_rng(3)
     for axis in AXIS_NAMES:
         for _ in range(20):
-            b, c = rng.normal(size=(2, 3)), rng.normal(size=(2, 3))
+            b, c = rng.normal(size=(2, 3)), rng.normal(size=(2, 3)) * 4.0  # some beyond the limit
             yaw, psi, psi_dd = rng.uniform(-3, 3), rng.uniform(0, 0.3), rng.normal(scale=10)
             phi = yaw + robot.axis(axis).normal_angle
             u = np.array([math.cos(phi), math.sin(phi)])
             bu, cu = u @ b, u @ c
+            amax = robot.limits.base_acceleration
+            bu[2], cu[2] = np.clip(bu[2], -amax, amax), np.clip(cu[2], -amax, amax)
             expected = float(
                 tilt_relation_residual(
                     robot.params, robot.axis(axis).d, bu[0], cu[0], bu[2], cu[2], psi, psi_dd
@@ -165,3 +168,14 @@ def test_plan_state_takes_a_disturbance_in_range():
     assert state.tilt_disturbance == -6.0
     with pytest.raises(StateError, match=r"tilt_disturbance.*\[-1000, 1000\]"):
         state_from_json({"b": z, "c": z, "tilt_disturbance": 1e6})
+
+
+def test_a_residual_beyond_max_abs_is_not_a_push(robot):
+    """A residual larger than max_abs (a fallback plan's reference, a model failure) gives 0."""
+    obs = TiltDisturbanceObserver(robot, _ctrl(hold=0.2, max_abs=10.0))
+    z = np.zeros((2, 3))
+    small = obs.residual("front", 0.0, z, z, 0.0, -5.0)
+    big = obs.residual("front", 0.0, z, z, 0.0, -50.0)
+    assert abs(small) < 10.0 < abs(big)
+    assert obs.update("front", 0.0, z, z, 0.0, -5.0, 0.02) == pytest.approx(small)
+    assert obs.update("front", 0.0, z, z, 0.0, -50.0, 0.02) == 0.0

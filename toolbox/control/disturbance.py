@@ -36,7 +36,11 @@ class ResidualCoefficients:
 
     ``δ = (A ψ − B ψ̈) − (K − m_c (c̄ − b̄) + k_b b̄̈ + k_c c̄̈)``, with ``A = m_b l + m_c h`` (kg·m),
     ``B = m_b l²/g + m_c h²/g`` (kg·s²·m), ``K = (m_b + m_c) d`` (kg·m), ``k_b = m_b l / g``,
-    ``k_c = m_c h / g`` (kg·s²), and ``normal_angle`` the tilt direction in the base frame (rad).
+    ``k_c = m_c h / g`` (kg·s²), ``normal_angle`` the tilt direction in the base frame (rad), and
+    ``max_acceleration`` the robot's base acceleration limit (m/s²), to which the accelerations along the
+    tilt direction are clipped: a fallback plan (soft QP) can put the reference's accelerations far
+    beyond anything the robot realises (measured on PyBullet: 71 m/s² of the upper body), and through
+    the residual the next plan would be made against that.
     """
 
     A: float
@@ -46,6 +50,7 @@ class ResidualCoefficients:
     k_b: float
     k_c: float
     normal_angle: float
+    max_acceleration: float
 
 
 def residual_coefficients(robot: Robot, axis: str) -> ResidualCoefficients:
@@ -59,6 +64,7 @@ def residual_coefficients(robot: Robot, axis: str) -> ResidualCoefficients:
         k_b=P.m_b * P.l / P.g,
         k_c=P.m_c * P.h / P.g,
         normal_angle=robot.axis(axis).normal_angle,
+        max_acceleration=robot.limits.base_acceleration,
     )
 
 
@@ -98,6 +104,8 @@ class TiltDisturbanceObserver:
         u0, u1 = math.cos(phi), math.sin(phi)
         b_pos, c_pos = u0 * b[0][0] + u1 * b[1][0], u0 * c[0][0] + u1 * c[1][0]  # along u, m
         b_acc, c_acc = u0 * b[0][2] + u1 * b[1][2], u0 * c[0][2] + u1 * c[1][2]  # along u, m/s²
+        amax = k.max_acceleration
+        b_acc, c_acc = min(max(b_acc, -amax), amax), min(max(c_acc, -amax), amax)
         lhs = k.A * psi - k.B * psi_ddot
         rhs = k.K - k.m_c * (c_pos - b_pos) + k.k_b * b_acc + k.k_c * c_acc
         return float(lhs - rhs)
@@ -126,7 +134,7 @@ class TiltDisturbanceObserver:
             self.reset()
             return 0.0
         raw = self.residual(axis, yaw, b, c, psi, psi_ddot)
-        if not math.isfinite(raw):
+        if not math.isfinite(raw) or abs(raw) > self.cfg.max_abs:
             raw = 0.0
         tau = self.cfg.filter_time_constant
         if axis != self._axis or tau <= 0.0:

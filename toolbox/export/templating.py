@@ -370,6 +370,8 @@ def _disturbance_fields(robot: Robot, ctrl: ControllerConfig) -> dict[str, Any]:
         "has_disturbance": int(dist is not None),
         "dist_filter_tau": c_double(0.0 if dist is None else dist.filter_time_constant),
         "dist_gain": c_double(1.0 if dist is None else dist.gain),
+        "dist_max_abs": c_double(1.0 if dist is None else dist.max_abs),
+        "dist_max_acc": c_double(co[0].max_acceleration),
         "dist_A": c_double(co[0].A),
         "dist_B": c_double(co[0].B),
         "dist_m_c": c_double(co[0].m_c),

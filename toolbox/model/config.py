@@ -297,6 +297,13 @@ class TiltSection(_Strict):
         gain: float = Field(
             default=1.0, ge=0.0, le=2.0, description="Factor applied to the estimate (1: as estimated)."
         )
+        max_abs: float = Field(
+            default=30.0,
+            gt=0.0,
+            le=1e3,
+            description="Largest |δ| taken as a push, kg·m (30: a 330 N push at 0.9 m, twice the largest "
+            "0.2 s push Pepper survives); a larger residual is a model failure and gives 0.",
+        )
         accelerations: Literal["reference", "measured"] = Field(
             default="reference",
             description="Body accelerations in the residual of (7): 'reference', those of the controller's "
