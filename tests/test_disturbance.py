@@ -174,8 +174,20 @@ def test_a_residual_beyond_max_abs_is_not_a_push(robot):
     """A residual larger than max_abs (a fallback plan's reference, a model failure) gives 0."""
     obs = TiltDisturbanceObserver(robot, _ctrl(hold=0.2, max_abs=10.0))
     z = np.zeros((2, 3))
-    small = obs.residual("front", 0.0, z, z, 0.0, -5.0)
-    big = obs.residual("front", 0.0, z, z, 0.0, -50.0)
-    assert abs(small) < 10.0 < abs(big)
-    assert obs.update("front", 0.0, z, z, 0.0, -5.0, 0.02) == pytest.approx(small)
-    assert obs.update("front", 0.0, z, z, 0.0, -50.0, 0.02) == 0.0
+    small = obs.residual("front", 0.0, z, z, 0.0, 5.0)
+    big = obs.residual("front", 0.0, z, z, 0.0, 50.0)
+    assert -10.0 < small < 0.0 and big < -10.0
+    assert obs.update("front", 0.0, z, z, 0.0, 5.0, 0.02) == pytest.approx(small)
+    assert obs.update("front", 0.0, z, z, 0.0, 50.0, 0.02) == 0.0
+
+
+def test_a_restoring_residual_is_kept_only_without_tipping_only(robot):
+    """ψ̈ below the model's (the robot tips less than the model says): δ > 0, which tipping_only (the
+    default) drops and tipping_only: false keeps."""
+    z = np.zeros((2, 3))
+    both = TiltDisturbanceObserver(robot, _ctrl(hold=0.2, tipping_only=False))
+    restoring = both.residual("front", 0.0, z, z, 0.0, -15.0)
+    assert restoring > 0.0
+    assert both.update("front", 0.0, z, z, 0.0, -15.0, 0.02) == pytest.approx(restoring)
+    tipping = TiltDisturbanceObserver(robot, _ctrl(hold=0.2))
+    assert tipping.update("front", 0.0, z, z, 0.0, -15.0, 0.02) == 0.0

@@ -377,7 +377,7 @@ def short_command_export(tmp_path_factory):
         supervisor__external_force_margin=None,
         supervisor__psi_dot_direct=0.4,
         supervisor__tilt_push_margin=7.5,
-        supervisor__tilt_exit_rate=0.05,
+        supervisor__tilt_exit_rate=0.1,
     )
     out = tmp / "export"
     _, prep = export_controller(ROBOT_YAML, ctrl_yaml, out, prefix="tbx")

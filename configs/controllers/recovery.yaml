@@ -37,9 +37,10 @@ landing:                      # section V-A: tracking weights at zero
 supervisor:                   # Fig. 4
   enabled: true
   psi_dot_direct: 0.4         # psi_dot_l, rad/s: above the weak push's 0.36 rad/s (it never enters tilt)
-  tilt_exit_rate: 0.05        # rad/s: tilt hands over to landing only once psi_dot <= 0.05 (a long push
+  tilt_exit_rate: 0.1         # rad/s: tilt hands over to landing only once psi_dot <= 0.1 (a long push
                               # may still act: with psi_dot_l the robot landed mid-push, 0.5 s 67.5 N;
-                              # with 0.15 the diagonal 0.5 s push at 103 N went on landing and fell)
+                              # with 0.15 the diagonal 0.5 s push at 103 N went on landing and fell;
+                              # with 0.05, on PyBullet, a 140 N 0.05 s push kept it in tilt until it fell)
   tilt_push_margin: 7.5       # rad/s^2: a detected tilt with psi_ddot > passive + 7.5 goes to tilt at
                               # once (reduced plant: the weak push peaks at 7.1, a 0.5 s push near the
                               # limit shows 8.8). Detected tilts going to landing first hold the base

@@ -136,6 +136,8 @@ class TiltDisturbanceObserver:
         raw = self.residual(axis, yaw, b, c, psi, psi_ddot)
         if not math.isfinite(raw) or abs(raw) > self.cfg.max_abs:
             raw = 0.0
+        if self.cfg.tipping_only:
+            raw = min(raw, 0.0)
         tau = self.cfg.filter_time_constant
         if axis != self._axis or tau <= 0.0:
             self._value = raw

@@ -371,6 +371,7 @@ def _disturbance_fields(robot: Robot, ctrl: ControllerConfig) -> dict[str, Any]:
         "dist_filter_tau": c_double(0.0 if dist is None else dist.filter_time_constant),
         "dist_gain": c_double(1.0 if dist is None else dist.gain),
         "dist_max_abs": c_double(1.0 if dist is None else dist.max_abs),
+        "dist_tipping_only": int(dist is not None and dist.tipping_only),
         "dist_max_acc": c_double(co[0].max_acceleration),
         "dist_A": c_double(co[0].A),
         "dist_B": c_double(co[0].B),

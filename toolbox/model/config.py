@@ -304,6 +304,13 @@ class TiltSection(_Strict):
             description="Largest |δ| taken as a push, kg·m (30: a 330 N push at 0.9 m, twice the largest "
             "0.2 s push Pepper survives); a larger residual is a model failure and gives 0.",
         )
+        tipping_only: bool = Field(
+            default=True,
+            description="Keep only residuals that tip the robot (δ < 0, a push towards the tilt); a "
+            "restoring residual gives 0. On PyBullet, after a short push, the rigid body's tilt first "
+            "rises and then falls faster than the two-mass model says: taken as a push backwards, that "
+            "made the MPC brake and the robot fall.",
+        )
         accelerations: Literal["reference", "measured"] = Field(
             default="reference",
             description="Body accelerations in the residual of (7): 'reference', those of the controller's "
