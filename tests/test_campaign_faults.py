@@ -153,6 +153,8 @@ def test_a_random_campaign_interrupted_by_sigint_resumes_without_redoing_or_blam
         [*cmd, "--workers", "2"],
         cwd=ROOT,
         start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # as a terminal's (a CI job
+        # started in the background inherits SIGINT ignored, and the toolbox respects that)
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
@@ -205,12 +207,17 @@ def test_an_interrupt_a_library_turns_into_an_error_or_swallows_is_not_a_fault(
 
     monkeypatch.setattr(campaign, "execute_run", run)
     payload = _interrupting_payload(tmp_path)
-    with pytest.raises(KeyboardInterrupt):
-        campaign.execute_run_recorded(payload)
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            campaign.execute_run_recorded(payload)
+        restored = signal.getsignal(signal.SIGINT)
+    finally:
+        signal.signal(signal.SIGINT, before)
     out = tmp_path / "run"
     assert not (out / "summary.json").exists() and not (out / "error.txt").exists()
     assert not (out / campaign.RUNNING_MARKER).exists()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert restored is signal.default_int_handler
 
 
 def test_an_error_without_an_interrupt_is_still_a_fault(tmp_path, monkeypatch):
@@ -223,3 +230,23 @@ def test_an_error_without_an_interrupt_is_still_a_fault(tmp_path, monkeypatch):
     summary = campaign.execute_run_recorded(_interrupting_payload(tmp_path))
     assert summary["error"] == "RuntimeError: solver exploded"
     assert json.loads((tmp_path / "run" / "summary.json").read_text())["outcome"] == "error"
+
+
+def test_an_ignored_sigint_stays_ignored_during_a_run(tmp_path, monkeypatch):
+    """A process started with SIGINT ignored (nohup, a background job) is not made interruptible by a
+    run: the watch installs no handler and the run finishes."""
+    import signal
+
+    from toolbox.experiments import campaign
+
+    def run(payload):
+        os.kill(os.getpid(), signal.SIGINT)  # ignored
+        return {"run": "r", "outcome": "recovered"}
+
+    monkeypatch.setattr(campaign, "execute_run", run)
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        assert campaign.execute_run_recorded(_interrupting_payload(tmp_path))["outcome"] == "recovered"
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)

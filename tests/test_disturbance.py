@@ -107,7 +107,7 @@ def _push_scenario(controller: dict, force: float, duration: float) -> dict:
         "controller": str(RECOVERY),
         "controller_overrides": controller,
         "backend": "reduced",
-        "duration": 2.5,
+        "duration": 4.0,
         "pushes": [{"force": [force, 0.0, 0.0], "height": 0.9, "start": 0.2, "duration": duration}],
     }
 

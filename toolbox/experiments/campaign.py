@@ -479,7 +479,8 @@ def execute_run_recorded(payload: dict[str, Any]) -> dict[str, Any]:
 class SigintWatch:
     """Context manager: while active, SIGINT sets :attr:`seen` and raises ``KeyboardInterrupt`` (as
     Python's default handler does); the previous handler is restored on exit. Outside the main thread
-    (a Dask worker's thread) no handler can be installed and :attr:`seen` stays ``False``."""
+    (a Dask worker's thread) no handler can be installed, and a process that ignores SIGINT (nohup, a
+    background job) keeps ignoring it: :attr:`seen` stays ``False``."""
 
     def __init__(self) -> None:
         self.seen = False
@@ -494,7 +495,8 @@ class SigintWatch:
         import signal
         import threading
 
-        if threading.current_thread() is threading.main_thread():
+        main = threading.current_thread() is threading.main_thread()
+        if main and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:  # an ignored SIGINT stays so
             self._previous = signal.signal(signal.SIGINT, self._handler)
             self._installed = True
         return self
