@@ -29,6 +29,10 @@ With ``command.base_velocity_time_constant`` τ > 0 the base velocity command of
 reference's velocity but the command that makes a first-order velocity loop of time constant τ reach
 it at the end of the period from the measured velocity (:func:`toolbox.control.lag.lag_command`); the
 upper-body command stays the reference's offset velocity.
+
+With ``tilt.disturbance`` the tilt MPC's state carries ``tilt_disturbance``, the estimate of the external
+moment about the tilt axis of :class:`~toolbox.control.disturbance.TiltDisturbanceObserver` (reset in
+every other state, and when the plant reports another axis than the supervisor's).
 """
 
 from __future__ import annotations
