@@ -252,18 +252,9 @@ class Supervisor:
             detected = f"psi_dot {psi_dot:.2f} > tilt_detection_rate {cfg.tilt_detection_rate:.2f}"
         else:
             return self._stay(None, "no tilt detected", axis)
-        push = cfg.tilt_push_margin
-        if push is not None and psi_ddot is not None:
-            passive = self.estimator(axis).tilt_acceleration(psi)
-            if psi_ddot > passive + push:
-                return self._go(
-                    t,
-                    TILT,
-                    axis,
-                    None,
-                    f"{axis}: {detected}, psi_ddot {psi_ddot:.2f} > passive {passive:.2f} + tilt_push_margin "
-                    f"{push:.2f}: pushed over",
-                )
+        pushed = self._pushed(axis, psi, psi_ddot, cfg.tilt_push_margin, "tilt_push_margin")
+        if pushed is not None:
+            return self._go(t, TILT, axis, None, f"{axis}: {detected}, {pushed}: pushed over")
         if psi_dot > cfg.psi_dot_direct:
             return self._go(
                 t, TILT, axis, None, f"{axis}: psi_dot {psi_dot:.2f} > psi_dot_l {cfg.psi_dot_direct:.2f}"
@@ -276,30 +267,38 @@ class Supervisor:
             return self._go(
                 t, TILT, axis, pred, f"{axis}: {detected}, {_describe(pred)}, |.| > psi_dot_lim {lim:.2f}"
             )
-        margin = cfg.external_force_margin
-        if psi_ddot is not None and margin is not None:
-            passive = self.estimator(axis).tilt_acceleration(psi)
-            if psi_ddot > passive + margin:
-                return self._stay(
-                    pred,
-                    f"{axis}: {detected}, {_describe(pred)} but psi_ddot {psi_ddot:.2f} > passive "
-                    f"{passive:.2f} + external_force_margin {margin:.2f}: still pushed, landing not decided",
-                    axis,
-                )
+        pushed = self._pushed(axis, psi, psi_ddot, cfg.external_force_margin, "external_force_margin")
+        if pushed is not None:
+            return self._stay(
+                pred,
+                f"{axis}: {detected}, {_describe(pred)} but {pushed}: still pushed, landing not decided",
+                axis,
+            )
         return self._go(
             t, LANDING, axis, pred, f"{axis}: {detected}, {_describe(pred)}, |.| <= psi_dot_lim {lim:.2f}"
         )
+
+    def _pushed(
+        self, axis: str, psi: float, psi_ddot: float | None, margin: float | None, name: str
+    ) -> str | None:
+        """Why a push still acts — ψ̈ (rad/s²) above the estimator's gravity-only tilt acceleration at ψ
+        by more than ``margin`` (the config field ``name``) — or None (not so, or not checked: no margin
+        or no measured ψ̈)."""
+        if margin is None or psi_ddot is None:
+            return None
+        passive = self.estimator(axis).tilt_acceleration(psi)
+        if psi_ddot > passive + margin:
+            return f"psi_ddot {psi_ddot:.2f} > passive {passive:.2f} + {name} {margin:.2f}"
+        return None
 
     def _from_tilt(self, t: float, psi: float, psi_dot: float) -> SupervisorDecision:
         cfg = self.cfg
         if self.axis is None:  # cannot happen: tilt is entered with an axis
             return self._stay(None, "tilt without axis")
         pred = self.estimator(self.axis).predict(psi, psi_dot)
-        if cfg.tilt_exit_rate is None:
-            if psi_dot > cfg.psi_dot_direct:
-                return self._stay(pred, f"psi_dot {psi_dot:.2f} > psi_dot_l {cfg.psi_dot_direct:.2f}")
-        elif psi_dot > cfg.tilt_exit_rate:
-            return self._stay(pred, f"psi_dot {psi_dot:.2f} > tilt_exit_rate {cfg.tilt_exit_rate:.2f}")
+        if psi_dot > cfg.exit_rate:
+            name = "psi_dot_l" if cfg.tilt_exit_rate is None else "tilt_exit_rate"
+            return self._stay(pred, f"psi_dot {psi_dot:.2f} > {name} {cfg.exit_rate:.2f}")
         lim = cfg.psi_dot_impact_limit
         if pred.touchdown and abs(pred.touchdown_rate) <= lim:
             return self._go(
@@ -317,17 +316,9 @@ class Supervisor:
         if psi > cfg.tilt_detection_angle and pred is not None:
             bound = cfg.psi_dot_impact_limit + self.retilt_rate_margin
             gate = f"psi {psi:.4f} > tilt_detection_angle {cfg.tilt_detection_angle:.4f}"
-            push = cfg.tilt_push_margin
-            passive = (
-                self.estimator(self.axis).tilt_acceleration(psi)
-                if push is not None and psi_ddot is not None
-                else None
-            )
-            if passive is not None and psi_ddot > passive + push:
-                why = (
-                    f"psi_ddot {psi_ddot:.2f} > passive {passive:.2f} + tilt_push_margin {push:.2f}: "
-                    "pushed over"
-                )
+            pushed = self._pushed(self.axis, psi, psi_ddot, cfg.tilt_push_margin, "tilt_push_margin")
+            if pushed is not None:
+                why = f"{pushed}: pushed over"
             elif psi_dot > cfg.psi_dot_direct:
                 why = f"psi_dot {psi_dot:.2f} > psi_dot_l {cfg.psi_dot_direct:.2f}"
             elif not pred.touchdown:

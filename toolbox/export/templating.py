@@ -247,7 +247,7 @@ def write_templates(
         fallen_n=len(fallen_tables[0][0]),
         has_margin=int(margin is not None),
         external_force_margin=c_double(0.0 if margin is None else margin),
-        tilt_exit_rate=c_double(sup.psi_dot_direct if sup.tilt_exit_rate is None else sup.tilt_exit_rate),
+        tilt_exit_rate=c_double(sup.exit_rate),
         has_push_margin=int(sup.tilt_push_margin is not None),
         tilt_push_margin=c_double(0.0 if sup.tilt_push_margin is None else sup.tilt_push_margin),
         retilt_rate_margin=c_double(prep.supervisor.retilt_rate_margin),

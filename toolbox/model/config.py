@@ -428,6 +428,11 @@ class SupervisorConfig(_Strict):
         default="paper", description="'paper': (28)–(31); 'exact_rotation': from the exact model (3)."
     )
 
+    @property
+    def exit_rate(self) -> float:
+        """ψ̇ (rad/s) above which tilt does not hand over to landing: tilt_exit_rate, or psi_dot_direct."""
+        return self.psi_dot_direct if self.tilt_exit_rate is None else self.tilt_exit_rate
+
     @model_validator(mode="after")
     def _angles_ordered(self) -> SupervisorConfig:
         if self.fallen_angle <= self.tilt_detection_angle:
