@@ -135,6 +135,7 @@ def test_plant_options_reach_the_reduced_plant(monkeypatch):
         ({"reduced": {"frobnicate": 1}}, "frobnicate"),
         ({"pybullet": {"friction": 0}}, "pybullet: PybulletPlantConfig"),
         ({"pybullet": {"estimator": {"nope": 1}}}, "estimator: unknown field(s) ['nope']"),
+        ({"pybullet": {"estimator": 3}}, "or be false (the true state)"),
         ({"robot_overrides": {"upper_body": {"mass": -3}}}, "with plant.robot_overrides of"),
         ({"wind": 3}, "wind"),
     ],
@@ -175,6 +176,34 @@ def test_pybullet_plant_takes_mass_and_com_overrides_and_refuses_the_rest():
     assert geometry.h == pytest.approx(0.7627902 + 0.02, abs=1e-6)
     with pytest.raises(ConfigError, match="the pybullet backend takes overrides of base and upper_body"):
         _scenario({"robot_overrides": {"wheels": {"radius": 0.08}}}, backend="pybullet")
+
+
+def test_pybullet_estimator_false_gives_the_controller_the_true_state():
+    """``plant.pybullet.estimator: false``: the plant's observation is its truth (no IMU noise, no
+    odometry) during a push that tilts the robot; with the default estimator it is not."""
+    pytest.importorskip("pybullet")
+    from toolbox.control.types import Command
+    from toolbox.experiments.runner import plant_robot, scenario_plant_options
+    from toolbox.plants.base import Push
+
+    push = [Push(force=(200.0, 0.0, 0.0), height=PUSH_HEIGHT, start=0.0, duration=0.1)]
+    gaps = {}
+    for estimator in (False, True):
+        sc = _scenario({"pybullet": {"estimator": estimator}}, backend="pybullet")
+        options = scenario_plant_options(sc, "pybullet")
+        assert (options.get("estimator") is False) == (estimator is False)
+        plant = registry.make_plant("pybullet", plant_robot(sc), **options)
+        try:
+            plant.reset()
+            for _ in range(8):
+                plant.step(Command(), 0.02, push)
+            truth, seen = plant.truth(), plant.observe()
+        finally:
+            plant.close()
+        assert truth.psi > 0.01  # tilted: the estimate has something to get wrong
+        gaps[estimator] = abs(seen.psi - truth.psi) + float(np.abs(seen.b - truth.b).max())
+    assert gaps[False] == 0.0
+    assert gaps[True] > 1e-4
 
 
 def test_pybullet_plant_stands_on_overridden_wheel_positions():

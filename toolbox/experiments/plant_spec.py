@@ -13,7 +13,7 @@
         base_velocity_time_constant: 0.03
       pybullet:                      # options of the PyBullet plant (PybulletPlantConfig fields) and
         friction: 0.5                #   of its state estimator (PepperEstimatorConfig fields)
-        estimator: {imu_noise: {gyro_bias: [0.01, 0, 0]}}
+        estimator: {imu_noise: {gyro_bias: [0.01, 0, 0]}}   # false: the controller sees the true state
 
 Each backend takes its own options; the section is validated whole at load (one line naming the field),
 whichever backend runs. ``robot_overrides`` change the reduced plant's two-mass model; on the PyBullet
@@ -72,7 +72,8 @@ class PlantSpec(_Strict):
     reduced: dict[str, Any] = Field(default_factory=dict, description="ReducedPlantConfig fields.")
     pybullet: dict[str, Any] = Field(
         default_factory=dict,
-        description="PybulletPlantConfig fields; 'estimator': PepperEstimatorConfig fields.",
+        description="PybulletPlantConfig fields; 'estimator': PepperEstimatorConfig fields, or false for the "
+        "controller to observe the true state (no IMU, no odometry).",
     )
 
     @model_validator(mode="after")
@@ -98,9 +99,14 @@ class PlantSpec(_Strict):
             estimator = fields.pop("estimator", None)
             fields.update(self._slope_fields(fields))
             out: dict[str, Any] = {"config": PybulletPlantConfig(**fields)} if fields else {}
-            if estimator is not None:
+            if estimator is False:  # the controller observes the plant's true state
+                out["estimator"] = False
+            elif estimator is not None and estimator is not True:  # true: the default estimator
                 if not isinstance(estimator, dict):
-                    raise ConfigError(f"estimator must map PepperEstimatorConfig fields, got {estimator!r}")
+                    raise ConfigError(
+                        f"estimator must map PepperEstimatorConfig fields or be false (the true state), "
+                        f"got {estimator!r}"
+                    )
                 names = {f.name for f in dataclasses.fields(PepperEstimatorConfig)}
                 unknown = sorted(set(estimator) - names)
                 if unknown:
