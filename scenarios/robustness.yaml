@@ -4,8 +4,8 @@
 # --only random_0042__mismatch); paired_nominal runs every draw also on the nominal plant, so the report
 # compares the same pushes with and without mismatch.
 #   Reduced plant (500 draws × 2 = 1000 runs):  toolbox run scenarios/robustness.yaml
-#   PyBullet: scenarios/robustness_pybullet.yaml (100 draws × 2; upper-body mass and CoM height
-#   overridden, wheel positions not sampled there)
+#   PyBullet: scenarios/robustness_pybullet.yaml (100 draws × 2; upper-body mass, CoM height and
+#   wheel positions overridden the same way)
 # Wheel positions move by up to ±1 cm per coordinate; the plant's edge distances d follow from them.
 name: robustness
 description: Random pushes (all directions, 0.2 s, up to about the paper controller's limit) on a mismatched reduced plant (upper-body mass ±20 %, CoM height ±2 cm, wheel positions ±1 cm, 0-2 periods of delay, slopes up to 5°), standing or driving up to 0.5 m/s.
