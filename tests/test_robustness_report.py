@@ -50,10 +50,22 @@ def test_a_paired_random_campaign_reports_rates_factors_and_replays(tmp_path):
     assert len(json.loads((out / "results.json").read_text())) == 6
 
 
-def test_a_reduced_plant_robustness_campaign_animates_its_worst_run(tmp_path):
-    """Reduced plant (no camera): the worst run (largest tilt among those not recovered) is drawn in the
-    side view from its own log into worst.gif, one frame every 2 control periods of 20 ms (25 frames/s),
-    and both reports link it."""
+def _silhouette_box(frame: np.ndarray) -> tuple[int, int, int, int]:
+    """(left, top, right, bottom) pixels of what is neither the checkered floor nor the sky in a
+    picture of PyBullet's TinyRenderer (those are three flat colours)."""
+    robot = np.ones(frame.shape[:2], bool)
+    for colour in ((239, 239, 239), (162, 186, 239), (255, 255, 255)):
+        robot &= np.any(np.abs(frame.astype(int) - colour) > 3, axis=-1)
+    rows, cols = np.nonzero(robot)
+    return int(cols.min()), int(rows.min()), int(cols.max()), int(rows.max())
+
+
+def test_a_reduced_plant_robustness_campaign_animates_its_worst_run_in_3d(tmp_path):
+    """Reduced plant (no camera): the worst run (largest tilt among those not recovered) is replayed
+    from its own log with the PyBullet robot and camera into worst.gif, one frame every 2 control
+    periods of 20 ms (0.04 s); the robot's silhouette moves between the standing first frame and the
+    most tilted one; both reports link the animation."""
+    pytest.importorskip("pybullet")
     from PIL import Image
 
     data = yaml.safe_load((ROOT / "scenarios/robustness.yaml").read_text())
@@ -71,11 +83,25 @@ def test_a_reduced_plant_robustness_campaign_animates_its_worst_run(tmp_path):
     failed = [s for s in summaries if not s["recovered"]]
     assert failed, "a push of 150 N for 0.2 s must not be recovered"
     worst = max(failed, key=lambda s: s["psi_max"])
-    with Image.open(out / "worst.gif") as gif:
-        n_frames = gif.n_frames
     with np.load(out / "runs" / worst["run"] / "log.npz") as log:
-        samples = len(log["t"])
-    assert n_frames > 1 and n_frames == len(range(0, samples, 2))
+        samples, psi, axis = len(log["t"]), log["psi"], log["tilt_axis"]
+        assert axis[0] < 0  # standing at first
+        k_tilted = int(np.argmax(np.where(axis >= 0, psi, 0.0)[::2]))  # the most tilted frame
+        assert psi[2 * k_tilted] > 0.2
+    pictures, durations = [], []  # Pillow merges identical consecutive frames, adding their durations
+    with Image.open(out / "worst.gif") as gif:
+        assert gif.size == (320, 240)
+        for k in range(gif.n_frames):
+            gif.seek(k)
+            pictures.append(np.asarray(gif.convert("RGB")))
+            durations.append(gif.info["duration"])
+    assert len(pictures) > 1 and sum(durations) == 40 * len(range(0, samples, 2))  # ms, 0.04 s a frame
+    shown = np.searchsorted(np.cumsum(durations), 40 * k_tilted, side="right")  # the picture at that time
+    boxes = [_silhouette_box(pictures[0]), _silhouette_box(pictures[shown])]
+    (l0, t0, r0, b0), (l1, t1, r1, b1) = boxes
+    # tilted by more than 0.2 rad the robot leans: its silhouette's box changes by tens of pixels
+    assert max(abs(l1 - l0), abs(t1 - t0), abs(r1 - r0), abs(b1 - b0)) > 20
     report = (out / "report.md").read_text()
-    assert f"**{worst['run']}**" in report and "[worst.gif](worst.gif)" in report
+    assert f"**{worst['run']}**" in report and "animated in 3-D" in report
+    assert "[worst.gif](worst.gif)" in report
     assert '<a href="worst.gif">worst.gif</a>' in (out / "report.html").read_text()

@@ -678,21 +678,26 @@ def _render_worst(runs, resolved, summaries: list[dict[str, Any]], backend: str,
 
 
 def _animate_worst(runs, resolved, summaries: list[dict[str, Any]], backend: str, out: Path) -> str:
-    """The side-view animation (:func:`toolbox.reports.animation.render_video`: the two-mass model of
-    the plant's robot along the tilt direction) of the worst run (:func:`_worst_run`) of a robustness
-    campaign on a plant without a camera, into ``out/worst.gif``, drawn from the run's own
-    ``log.npz`` (re-run only when that log is missing). Returns the report's note."""
+    """The 3-D animation of the worst run (:func:`_worst_run`) of a robustness campaign on a plant
+    without a camera (the reduced plant), into ``out/worst.gif``: a kinematic replay of the run's own
+    ``log.npz`` (re-run only when that log is missing) with PyBullet's robot posed from each logged
+    state (base over b̄, tilted by ψ about the logged edge, hips placing the upper-body CoM at c̄ − b̄)
+    and photographed by the PyBullet plant's camera, one frame every 0.04 s
+    (:mod:`toolbox.plants.pybullet.replay`). The body is the plant's robot where PyBullet can take its
+    overrides (masses, CoM heights, wheel positions), else the URDF's. Returns the report's note."""
     import numpy as np
 
-    from toolbox.experiments.runner import run_scenario
+    from toolbox.experiments.runner import _body_scaling, run_scenario
     from toolbox.model.robot import Robot
-    from toolbox.reports.animation import render_video
+    from toolbox.plants.pybullet.replay import REPLAY_PERIOD, replay_frames
+    from toolbox.reports.animation import write_frames
 
     worst = _worst_run(summaries)
     if worst is None:
         return "No run failed to recover: no worst-run animation."
     scenario = next(sc for (run, _), sc in zip(runs, resolved, strict=True) if run.name == worst["run"])
     log_path = out / "runs" / worst["run"] / "log.npz"
+    body = "the plant's robot"
     try:
         if log_path.is_file():
             with np.load(log_path) as npz:
@@ -701,13 +706,20 @@ def _animate_worst(runs, resolved, summaries: list[dict[str, Any]], backend: str
         else:
             log = run_scenario(scenario, backend=backend, mpcs=mpcs_for(scenario)).log
             source = "a re-run (its log was missing)"
-        render_video(log, worst, Robot(scenario.simulated_robot_config), out / WORST_VIDEO)
+        config = None
+        if scenario.plant_robot_config is not None:
+            try:
+                config = _body_scaling(scenario, {})["config"]
+            except (ConfigError, ValueError):
+                body = "the URDF's robot (the plant's overrides are beyond the PyBullet body's)"
+        frames = replay_frames(log, Robot(scenario.simulated_robot_config), config, REPLAY_PERIOD)
+        write_frames(frames, out / WORST_VIDEO, 1.0 / REPLAY_PERIOD)
     except Exception as exc:  # noqa: BLE001 -- the report says so; the campaign's results stand
         return f"The worst run ({worst['run']}) could not be animated: {type(exc).__name__}: {exc}"
     return (
-        f"Worst run **{worst['run']}** (ψ_max {worst.get('psi_max', 0):.3f} rad) animated in a side view "
-        f"of the plant's two-mass model along the tilt direction, from {source}: "
-        f"[{WORST_VIDEO}]({WORST_VIDEO})."
+        f"Worst run **{worst['run']}** (ψ_max {worst.get('psi_max', 0):.3f} rad) animated in 3-D from "
+        f"PyBullet's camera, {body} posed from {source} (a kinematic replay of the {backend} plant's "
+        f"run: base, tilt about the logged edge, hips): [{WORST_VIDEO}]({WORST_VIDEO})."
     )
 
 
