@@ -13,7 +13,9 @@ DIRECT client) is *posed* from the log and photographed:
   own inverse kinematics (:meth:`~toolbox.plants.pybullet.ik.UpperBodyIk.solve_ik`) so that the
   upper-body CoM is at the logged offset c̄ − b̄ from the base CoM (base frame, the offset of the
   two-mass model); the knee, arms and head stay in the posture. Offsets beyond the hips' reach (about
-  ±0.14 m forward, ±0.060 m sideways) are clamped by the joint limits.
+  ±0.14 m forward, ±0.060 m sideways) are clamped by the joint limits. The offset is taken as logged:
+  the reduced plant standing has c̄ = b̄, which pitches the hips 0.08 rad forward of StandInit (whose
+  upper-body CoM is 0.014 m behind the base CoM).
 
 The body is the PyBullet plant's (URDF link table, scaled and with moved wheels when its config says so,
 see :func:`toolbox.model.kinematics.scaled_bodies` and :func:`~toolbox.model.kinematics.moved_wheels`);
