@@ -357,8 +357,9 @@ def test_state_and_command_csv_round_trip(tmp_path):
 @pytest.fixture(scope="module")
 def short_command_export(tmp_path_factory):
     """N = 6 with the command options (lag compensation, first-sample tilt acceleration, upper body from
-    the reference offset), recovery.yaml's reach cap delay, no external-force margin, its tilt push
-    margin and exit rate, and the tilt disturbance observer (filtered)."""
+    the reference offset), recovery.yaml's reach cap delay and upper-body acceleration bound, no
+    external-force margin, its tilt push margin and exit rate, and the tilt disturbance observer
+    (filtered)."""
     if shutil.which("cc") is None or shutil.which("make") is None:
         pytest.skip("no C toolchain")
     tmp = tmp_path_factory.mktemp("short_command_export")
@@ -373,6 +374,7 @@ def short_command_export(tmp_path_factory):
         horizon=6,
         command=command,
         tilt__upper_body_reach_cap_delay=1,
+        tilt__upper_body_acceleration_limit=5.0,
         tilt__disturbance={"hold": 0.2, "filter_time_constant": 0.02, "gain": 0.9},
         supervisor__external_force_margin=None,
         supervisor__psi_dot_direct=0.4,
@@ -392,6 +394,7 @@ def test_short_export_of_the_command_options_matches_python(short_command_export
     assert cc.command.base_velocity_time_constant == 0.02 and cc.command.tilt_acceleration == "first_sample"
     assert cc.command.upper_body_source == "reference"
     assert cc.tilt.upper_body_reach_cap_delay == 1 and cc.supervisor.external_force_margin is None
+    assert cc.tilt.upper_body_acceleration_limit == 5.0
     shipped = [load_scenario(SCENARIOS / "strong_push.yaml")]
     scenarios = [example_scenario(rc, cc), *(Scenario(s.spec, s.path, rc, cc) for s in shipped)]
     recs = record_scenarios(scenarios, rc, cc, prep.mpcs)

@@ -342,6 +342,15 @@ class TiltSection(_Strict):
         "the tilt beyond the cap does not make the tilt QP infeasible at its first samples. 0 "
         "(default, the paper's controller): the cap at every sample.",
     )
+    upper_body_acceleration_limit: PositiveFloat | None = Field(
+        default=None,
+        description="Largest |c̄̈ − b̄̈| along the tilt direction in the tilt MPC, m/s² (a hard bound: it "
+        "stays in the soft fallback); null (default, the paper): none. Without it, a falling-back state "
+        "whose Ψ ≥ 0 or reach rows cannot hold makes the soft QP buy their slacks with upper-body jerks "
+        "of 1e4–1e6 m/s³ (the only unbounded input), which the reference feeds back as its acceleration: "
+        "measured on PyBullet, the upper body's reference velocity then reached 1e3 m/s within 0.1 s "
+        "and the robot fell. Recoveries on the reduced plant use < 2 m/s².",
+    )
     model: Literal["linear", "nonlinear"] = Field(
         default="linear",
         description="'linear': the paper's tilt MPC, linearised rotation (4) and relation (7), a QP; "
@@ -565,6 +574,11 @@ class ControllerConfig(_Strict):
                 f"resolve_period = {self.resolve_period} s must divide sampling_period = "
                 f"{self.sampling_period} s (ratio {ratio:.6g}, not a whole number): the MPC's samples must "
                 f"fall on control periods; e.g. resolve_period = {lower:.6g} s"
+            )
+        if self.tilt.upper_body_acceleration_limit is not None and self.tilt.model != "linear":
+            raise ValueError(
+                "tilt.upper_body_acceleration_limit is implemented for tilt.model 'linear' only; set it to "
+                "null or the model to 'linear'"
             )
         if self.tilt.disturbance is not None and self.tilt.model != "linear":
             raise ValueError(

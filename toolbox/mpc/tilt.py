@@ -8,7 +8,8 @@ along the axis is held still (the controller commands zero velocity along it).
 Objective ``w₁ O₁ + w₂ O₂ + w₃ O₃`` of (22)–(24). Constraints: (25) base velocity and acceleration
 along x (hard), (26) upper-body reach along x (soft; towards the tilt direction at most
 ``tilt.upper_body_reach_toward_tilt`` from sample ``tilt.upper_body_reach_cap_delay`` + 1 on, see
-:func:`~toolbox.mpc.horizon.tilt_reach_upper`), (27) Ψ ≥ 0 (soft).
+:func:`~toolbox.mpc.horizon.tilt_reach_upper`), (27) Ψ ≥ 0 (soft); with
+``tilt.upper_body_acceleration_limit``, ``|C̈x − B̈x| ≤`` it at every sample (hard).
 
 With ``tilt.disturbance`` set, the parameter ``tilt_disturbance`` δ (an estimate of the external moment
 about the axis, :mod:`toolbox.control.disturbance`) is added to the right side of (7) at the samples
@@ -83,6 +84,9 @@ def tilt_definition(robot: Robot, ctrl: ControllerConfig, axis: str) -> QpDefini
         ConstraintGroup("reach", c.pos - b.pos, reach_lo, reach_hi, soft=True),
         ConstraintGroup("psi_nonnegative", Psi, 0.0, None, soft=True),
     ]
+    a_rel = ctrl.tilt.upper_body_acceleration_limit
+    if a_rel is not None:  # hard, also in the soft variant: its slacks cannot be bought with jerks
+        constraints.append(ConstraintGroup("upper_body_acceleration", c.acc - b.acc, -a_rel, a_rel))
     lbx = ubx = None
     jmax = robot.limits.base_jerk
     if jmax is not None:
