@@ -582,8 +582,13 @@ def cmd_viability(args: argparse.Namespace) -> int:
     if args.psi is not None:
         res = max_recoverable_rate(robot, args.axis, limits, args.psi, **kw)
         out = res.to_dict(trajectory=False)
-        out["passive_limit"] = passive_limit(robot, args.axis, args.psi)
+        out["passive_limit"] = passive_limit(robot, args.axis, args.psi)  # the two-mass model's
         out["limits"] = limits.to_dict()
+        out["model"] = args.model
+        if args.model == "rigid":
+            from toolbox.model.rigid_tilt import rigid_body_parameters
+
+            out["rigid"] = rigid_body_parameters(robot, args.axis).to_dict()
         plant = plant_line(res) if args.certify_plant and res.ok else None
         if args.json:
             if plant is not None:
@@ -594,7 +599,7 @@ def cmd_viability(args: argparse.Namespace) -> int:
             print(
                 f"axis {args.axis}, psi {args.psi:g} rad, base velocity {args.base_velocity:g} m/s, "
                 f"model {args.model}: largest recoverable psi_dot {res.psi_dot_max:.4f} rad/s "
-                f"(status {res.status}; passive limit {out['passive_limit']:.4f} rad/s)"
+                f"(status {res.status}; passive limit of the two-mass model {out['passive_limit']:.4f} rad/s)"
             )
             print(
                 f"  touchdown after {res.touchdown_time:.3f} s at {res.touchdown_rate:.3f} rad/s; "
@@ -762,7 +767,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--base-velocity", type=float, default=0.0, help="initial base velocity along the tilt direction, m/s"
     )
-    p.add_argument("--model", choices=["exact", "linear"], default="exact", help="tilt model (default exact)")
+    p.add_argument(
+        "--model",
+        choices=["exact", "linear", "rigid"],
+        default="exact",
+        help="tilt model (default exact; rigid: pivot at the wheel axle, the bodies' inertias from "
+        "configs/robots/pepper_links.yaml)",
+    )
     p.add_argument("--intervals", type=int, default=150, help="shooting intervals N (default 150)")
     p.add_argument(
         "--upper-body-jerk",

@@ -5,8 +5,11 @@ with ``k = c̄ − b̄`` the upper body's bar offset; input ``u = (b̄⃛, k⃛)
 intervals of a common free length h (so the touchdown time is ``T = N h``). Dynamics: ψ̈ from
 :func:`toolbox.model.equations.tilt_dynamics_along_direction` (``model='exact'``: exact rotation (3),
 both point masses, heights changing with ψ) or from the linear relation (7)
-(:func:`~toolbox.model.equations.tilt_relation_residual`, ``model='linear'``); the rest is a chain of
-integrators. Direct multiple shooting with RK4 (2 sub-steps per interval).
+(:func:`~toolbox.model.equations.tilt_relation_residual`, ``model='linear'``) or from the rigid-body
+tilt of :func:`toolbox.model.rigid_tilt.rigid_tilt_dynamics_along_direction` (``model='rigid'``: the
+exact rotation about the wheel axle line at the wheel radius, plus both bodies' rotational inertia about
+their CoMs from the link table; the PyBullet plant's body); the rest is a chain of integrators.
+Direct multiple shooting with RK4 (2 sub-steps per interval).
 
 * fixed ψ(0) and base / upper-body state at t = 0 (the base acceleration is free at t = 0 when the base
   jerk is unbounded: it can jump); ψ̇(0) free and **maximised**;
@@ -39,11 +42,17 @@ from toolbox.model.equations import (
     tilt_dynamics_along_direction,
     tilt_relation_residual,
 )
+from toolbox.model.rigid_tilt import (
+    RigidBodyParameters,
+    rigid_body_parameters,
+    rigid_tilt_dynamics_along_direction,
+)
 from toolbox.model.robot import Robot
 from toolbox.viability.limits import ViabilityLimits, passive_limit, rigid_pendulum
 
-MODELS: tuple[str, ...] = ("exact", "linear")
-"""Tilt models of the problem: 'exact' (rotation (3)) or 'linear' (relation (7))."""
+MODELS: tuple[str, ...] = ("exact", "linear", "rigid")
+"""Tilt models of the problem: 'exact' (rotation (3)), 'linear' (relation (7)) or 'rigid' (rotation (3)
+about the wheel axle line with the bodies' rotational inertia, :mod:`toolbox.model.rigid_tilt`)."""
 
 STATE_NAMES: tuple[str, ...] = (
     "psi",
@@ -152,20 +161,32 @@ def _psi_dd_linear(P: TwoMassParameters, d: float, b, bdd, k, kdd, psi):
 
 
 @lru_cache(maxsize=16)
-def dynamics(P: TwoMassParameters, d: float, model: str) -> ca.Function:
-    """``f(x, u) -> (ẋ, normal_force)`` of the problem's state (see the module docstring)."""
+def dynamics(
+    P: TwoMassParameters, d: float, model: str, rigid: RigidBodyParameters | None = None
+) -> ca.Function:
+    """``f(x, u) -> (ẋ, normal_force)`` of the problem's state (see the module docstring); ``rigid``
+    (required with ``model='rigid'``, else ignored) holds the pivot height and the inertias."""
     x, u = ca.SX.sym("x", 8), ca.SX.sym("u", 2)
     psi, psi_dot, b, bd, bdd, k, kd, kdd = (x[i] for i in range(8))
-    exact_dd, normal = tilt_dynamics_along_direction(P, d, b, bd, bdd, k, kd, kdd, psi, psi_dot)
-    psi_dd = exact_dd if model == "exact" else _psi_dd_linear(P, d, b, bdd, k, kdd, psi)
+    if model == "rigid":
+        if rigid is None:
+            raise ConfigError("model 'rigid' needs its RigidBodyParameters (rigid=...)")
+        exact_dd, normal = rigid_tilt_dynamics_along_direction(
+            P, d, rigid, b, bd, bdd, k, kd, kdd, psi, psi_dot
+        )
+    else:
+        exact_dd, normal = tilt_dynamics_along_direction(P, d, b, bd, bdd, k, kd, kdd, psi, psi_dot)
+    psi_dd = _psi_dd_linear(P, d, b, bdd, k, kdd, psi) if model == "linear" else exact_dd
     xdot = ca.vertcat(psi_dot, psi_dd, bd, bdd, u[0], kd, kdd, u[1])
     return ca.Function("viability_dynamics", [x, u], [xdot, normal])
 
 
 @lru_cache(maxsize=32)
-def rk4(P: TwoMassParameters, d: float, model: str, steps: int) -> ca.Function:
+def rk4(
+    P: TwoMassParameters, d: float, model: str, steps: int, rigid: RigidBodyParameters | None = None
+) -> ca.Function:
     """``F(x, u, h) -> x(h)``: ``steps`` RK4 sub-steps of :func:`dynamics` over one interval h."""
-    f = dynamics(P, d, model)
+    f = dynamics(P, d, model, rigid)
     x, u, h = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("h")
     dt = h / steps
     xk = x
@@ -187,10 +208,14 @@ def simulate(
     *,
     model: str = "exact",
     steps: int = CERTIFY_STEPS,
+    rigid: RigidBodyParameters | None = None,
 ) -> np.ndarray:
     """States (N + 1, 8) at the nodes from ``x0`` (8,) under piecewise-constant ``jerks`` (N, 2), each
-    held for ``h`` s, integrated by RK4 with ``steps`` sub-steps per interval (open loop)."""
-    F = rk4(robot.params, robot.axis(axis).d, model, int(steps))
+    held for ``h`` s, integrated by RK4 with ``steps`` sub-steps per interval (open loop). With
+    ``model='rigid'`` and no ``rigid``, the parameters of :func:`rigid_body_parameters`."""
+    if model == "rigid" and rigid is None:
+        rigid = rigid_body_parameters(robot, axis)
+    F = rk4(robot.params, robot.axis(axis).d, model, int(steps), rigid)
     jerks = np.asarray(jerks, float).reshape(-1, 2)
     N = jerks.shape[0]
     out = np.empty((N + 1, 8))
@@ -252,7 +277,13 @@ def _check_args(
 
 
 def _initial_guess(
-    robot: Robot, axis: str, x0: np.ndarray, N: int, model: str, h_bounds: tuple[float, float]
+    robot: Robot,
+    axis: str,
+    x0: np.ndarray,
+    N: int,
+    model: str,
+    h_bounds: tuple[float, float],
+    rigid: RigidBodyParameters | None = None,
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """A passive (zero-jerk, base acceleration and upper-body motion zeroed) simulation until touchdown,
     started at 80 % of the passive limit (or at ψ̇ = 0 beyond the top); states (N+1, 8), jerks, h."""
@@ -262,7 +293,7 @@ def _initial_guess(
     start[4] = start[6] = start[7] = 0.0
     start[1] = 0.8 * passive_limit(robot, axis, psi0) if psi0 < pend.top_angle else 0.0
     dt = 0.005
-    F = rk4(robot.params, robot.axis(axis).d, model, 1)
+    F = rk4(robot.params, robot.axis(axis).d, model, 1, rigid)
     xs = [start]
     t_td = None
     for i in range(int(6.0 / dt)):
@@ -323,7 +354,9 @@ class _Problem:
 
 
 @lru_cache(maxsize=8)
-def _problem(P: TwoMassParameters, d: float, model: str, N: int) -> _Problem:
+def _problem(
+    P: TwoMassParameters, d: float, model: str, N: int, rigid: RigidBodyParameters | None = None
+) -> _Problem:
     """The NLP for N intervals, built once per (parameters, axis distance, model, N).
 
     Variables ``w = (X, U / U_SCALE, h / H_SCALE)`` (X node-major); the limits, the initial state and
@@ -331,8 +364,8 @@ def _problem(P: TwoMassParameters, d: float, model: str, N: int) -> _Problem:
     Constraints ``g = (shooting gaps (8N), vertical contact force at nodes 0..N-1 (N), base velocity at
     mid-interval (N))``.
     """
-    F = rk4(P, d, model, RK4_STEPS)
-    f = dynamics(P, d, model)
+    F = rk4(P, d, model, RK4_STEPS, rigid)
+    f = dynamics(P, d, model, rigid)
     nx = 8 * (N + 1)
     w = ca.SX.sym("w", nx + 2 * N + 1)
     X = ca.reshape(w[:nx], 8, N + 1)
@@ -385,6 +418,7 @@ def max_recoverable_rate(
     intervals: int = 150,
     warm_start: ViabilityResult | None = None,
     touchdown_time_bounds: tuple[float, float] = (0.3, 3.0),
+    rigid: RigidBodyParameters | None = None,
 ) -> ViabilityResult:
     """Largest ψ̇(0) from which the robot can touch down about ``axis`` within ``limits``.
 
@@ -396,11 +430,15 @@ def max_recoverable_rate(
         base_velocity, base_acceleration: initial b̄̇ (m/s) and b̄̈ (m/s²) along the tilt direction.
         upper_body_offset, upper_body_velocity: initial ``c̄ − b̄`` (m) and its rate (m/s) along the tilt
             direction; its acceleration starts at 0.
-        model: 'exact' (rotation (3)) or 'linear' (relation (7)).
+        model: 'exact' (rotation (3)), 'linear' (relation (7)) or 'rigid' (the rigid body,
+            :mod:`toolbox.model.rigid_tilt`).
         intervals: N, shooting intervals.
         warm_start: a previous result (e.g. the neighbouring grid point) used as initial guess.
         touchdown_time_bounds: ``(min, max)`` of the free touchdown time T = N h, s. A result with T at the
             upper bound is a lower bound of the limit (a longer recovery was not allowed).
+        rigid: with ``model='rigid'``, the pivot height and inertias; default
+            :func:`~toolbox.model.rigid_tilt.rigid_body_parameters` of ``robot`` about ``axis`` (the
+            shipped link table in StandInit). Refused with the other models.
 
     Returns:
         :class:`ViabilityResult`; a solver failure is ``status='failed'``, never an exception.
@@ -424,6 +462,12 @@ def max_recoverable_rate(
         raise ConfigError(
             f"touchdown_time_bounds must satisfy 0 < min <= max <= 60 s, got {touchdown_time_bounds}"
         )
+    if model == "rigid" and rigid is None:
+        rigid = rigid_body_parameters(robot, axis)
+    elif model != "rigid" and rigid is not None:
+        raise ConfigError(f"rigid applies to model 'rigid' only, got model {model!r}")
+    if rigid is not None and not isinstance(rigid, RigidBodyParameters):
+        raise ConfigError(f"rigid must be a RigidBodyParameters, got {type(rigid).__name__}")
     N = intervals
     min_interval, max_interval = t_lo / N, t_hi / N
     d = robot.axis(axis).d
@@ -431,8 +475,8 @@ def max_recoverable_rate(
     x0 = np.array(
         [psi, 0.0, 0.0, base_velocity, base_acceleration, upper_body_offset, upper_body_velocity, 0.0]
     )
-    prob = _problem(P, d, model, N)
-    f = dynamics(P, d, model)
+    prob = _problem(P, d, model, N, rigid)
+    f = dynamics(P, d, model, rigid)
     nx = prob.nx
     inf = np.inf
     lbx = np.full(nx + 2 * N + 1, -inf)
@@ -455,7 +499,7 @@ def max_recoverable_rate(
         Xg[0] = x0
         Xg[0, 1] = warm_start.psi_dot_max
     else:
-        Xg, Ug, hg = _initial_guess(robot, axis, x0, N, model, h_bounds)
+        Xg, Ug, hg = _initial_guess(robot, axis, x0, N, model, h_bounds, rigid)
     w0 = np.r_[Xg.ravel(), (Ug / U_SCALE).ravel(), np.clip(hg, min_interval, max_interval) / H_SCALE]
     w0 = np.clip(w0, lbx, ubx)
 
@@ -477,7 +521,7 @@ def max_recoverable_rate(
         status = "failed"
     finite = bool(np.all(np.isfinite(Xs)) and np.all(np.isfinite(Us)) and math.isfinite(hs))
     if finite:
-        fine = simulate(robot, axis, Xs[0], Us, hs, model=model, steps=CERTIFY_STEPS)
+        fine = simulate(robot, axis, Xs[0], Us, hs, model=model, steps=CERTIFY_STEPS, rigid=rigid)
         residual = float(np.max(np.abs(fine[:, 0] - Xs[:, 0])))
         nf = np.asarray(f.map(N + 1)(Xs.T, np.vstack([Us, Us[-1:]]).T)[1]).ravel()
     else:

@@ -32,7 +32,7 @@ class ViabilityRegion:
 
     Attributes:
         axis: 'front', 'left' or 'right'.
-        model: 'exact' or 'linear'.
+        model: 'exact', 'linear' or 'rigid' (:data:`~toolbox.viability.ocp.MODELS`).
         limits: the limits the region was computed with.
         base_velocity: initial base velocity along the tilt direction, m/s.
         psi: grid of initial tilts, strictly increasing, rad.
