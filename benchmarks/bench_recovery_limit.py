@@ -16,6 +16,16 @@ is known here only for the 0.05 s push from behind: **2.05 rad/s**, an offline o
 touchdown ≤ 0.8 rad/s), used as a constant until ``toolbox viability`` computes it; the other cases
 print no ratio.
 
+On PyBullet (``--backend pybullet``) each controller's largest recovered push is also measured against
+the **rigid-body limit**: the log of that run is read at its free state (the first control sample at
+which the push no longer drives the base: the push end, or later while the true ψ̇ still rises after
+it; :mod:`toolbox.viability.free_state`), and ψ̇ there is divided by the largest recoverable ψ̇ of the
+viability problem with ``model='rigid'`` (the exact rotation about the wheel axle line, r = 0.07 m, plus
+the two bodies' rotational inertia from the link table: the PyBullet body; N = 100, touchdown ≤ 2 s)
+from that state (ψ, base velocity and acceleration, upper-body offset and rate along the tilt
+direction; the limits of ``ViabilityLimits.from_configs`` for the tilt axis). Printed per case and
+controller: t_free − t_end, ψ and ψ̇ at the free state, ψ̇_max(rigid) and the **rigid ratio**.
+
 A run counts as recovered when the summary says so (not fallen, back in 'no_tilt' on three wheels at the
 end). Runs last ``--duration`` s (default 4).
 
@@ -71,18 +81,26 @@ def scenario_data(controller: Path, direction: str, duration: float, force: floa
     }
 
 
+def run_result(
+    controller: Path, direction: str, duration: float, force: float, backend: str, run_time: float
+):
+    """The :class:`~toolbox.experiments.runner.RunResult` of one trial."""
+    sc = parse_scenario(scenario_data(controller, direction, duration, force, run_time), ROOT / "scenarios")
+    return run_scenario(sc, backend=backend, mpcs=mpcs_for(sc))
+
+
 def run_summary(
     controller: Path, direction: str, duration: float, force: float, backend: str, run_time: float
 ):
     """The run summary of one trial."""
-    sc = parse_scenario(scenario_data(controller, direction, duration, force, run_time), ROOT / "scenarios")
-    return run_scenario(sc, backend=backend, mpcs=mpcs_for(sc)).summary
+    return run_result(controller, direction, duration, force, backend, run_time).summary
 
 
 def trial(controller: Path, direction: str, duration: float, force: float, backend: str, run_time: float):
-    """(recovered, psi_dot_d, psi_dot_impact) of one run."""
-    s = run_summary(controller, direction, duration, force, backend, run_time)
-    return bool(s["recovered"]), float(s["psi_dot_d"]), s["psi_dot_impact"]
+    """(recovered, psi_dot_d, psi_dot_impact, log) of one run."""
+    r = run_result(controller, direction, duration, force, backend, run_time)
+    s = r.summary
+    return bool(s["recovered"]), float(s["psi_dot_d"]), s["psi_dot_impact"], r.log
 
 
 def grid(
@@ -157,6 +175,33 @@ def bisect(
         "fails_psi_dot_d": bad_hi[1],
         "trials": n,
         "recovered_lo": ok_lo[0],
+        "log": ok_lo[3],
+    }
+
+
+def rigid_ratio(controller: Path, duration: float, log) -> dict:
+    """The rigid-body recovery ratio of the run ``log`` (:mod:`toolbox.viability.free_state`)."""
+    from toolbox.model.config import load_controller, load_robot
+    from toolbox.model.robot import Robot
+    from toolbox.viability import ViabilityLimits
+    from toolbox.viability.free_state import rigid_recovery_ratio
+
+    robot = Robot(load_robot(ROOT / "configs/robots/pepper.yaml"))
+    ctrl = load_controller(controller)
+    r = rigid_recovery_ratio(
+        log, robot, START + duration, lambda axis: ViabilityLimits.from_configs(robot, ctrl, axis)
+    )
+    st = r.state
+    return {
+        "delay": st.t - st.push_end,
+        "psi": st.psi,
+        "psi_dot": st.psi_dot,
+        "base_velocity": st.base_velocity,
+        "limit": r.limit.psi_dot_max,
+        "status": r.limit.status,
+        "touchdown_time": r.limit.touchdown_time,
+        "ratio": r.ratio,
+        "clipped": ",".join(st.clipped) or "-",
     }
 
 
@@ -208,10 +253,16 @@ def main(argv: list[str] | None = None) -> int:
                     flush=True,
                 )
         return 0
+    rigid = args.backend == "pybullet"
     header = (
         f"{'case':<14} {'controller':<14} {'F_rec [N]':>9} {'psi_dot_d':>9} {'ratio':>6} "
         f"{'impact':>7} {'F_fail [N]':>10} {'psi_d_ol':>8} {'trials':>6} {'wall [s]':>8}"
     )
+    if rigid:
+        header += (
+            f" | {'t_free':>6} {'psi_free':>8} {'psid_free':>9} {'v_free':>6} {'lim_rigid':>9} "
+            f"{'T_lim':>5} {'rigid_ratio':>11} clipped"
+        )
     print(header)
     print("-" * len(header))
     for case in cases:
@@ -234,11 +285,18 @@ def main(argv: list[str] | None = None) -> int:
             ratio = r["psi_dot_d"] / VIABLE_BEHIND_005 if case == "behind_0.05" else float("nan")
             impact = "-" if r["impact"] is None else f"{r['impact']:.2f}"
             ol = open_loop_psi_dot(direction, duration, r["force"], args.backend)
-            print(
+            line = (
                 f"{case:<14} {ctrl.stem:<14} {r['force']:9.1f} {r['psi_dot_d']:9.3f} {ratio:6.3f} "
-                f"{impact:>7} {r['fails_at']:10.1f} {ol:8.3f} {r['trials']:6d} {wall:8.1f}",
-                flush=True,
+                f"{impact:>7} {r['fails_at']:10.1f} {ol:8.3f} {r['trials']:6d} {wall:8.1f}"
             )
+            if rigid and r["recovered_lo"]:
+                q = rigid_ratio(ctrl, duration, r["log"])
+                line += (
+                    f" | {q['delay']:6.2f} {q['psi']:8.3f} {q['psi_dot']:9.3f} {q['base_velocity']:6.2f} "
+                    f"{q['limit']:9.3f} {q['touchdown_time']:5.2f} {q['ratio']:11.3f} {q['clipped']}"
+                    + ("" if q["status"] != "failed" else " (limit failed)")
+                )
+            print(line, flush=True)
     return 0
 
 
