@@ -290,7 +290,13 @@ def main(argv: list[str] | None = None) -> int:
                 f"{impact:>7} {r['fails_at']:10.1f} {ol:8.3f} {r['trials']:6d} {wall:8.1f}"
             )
             if rigid and r["recovered_lo"]:
-                q = rigid_ratio(ctrl, duration, r["log"])
+                from toolbox.exceptions import ConfigError
+
+                try:
+                    q = rigid_ratio(ctrl, duration, r["log"])
+                except ConfigError as exc:  # e.g. the tilt axis changes before the rate falls
+                    print(f"{line} | no rigid ratio: {exc}", flush=True)
+                    continue
                 line += (
                     f" | {q['delay']:6.2f} {q['psi']:8.3f} {q['psi_dot']:9.3f} {q['base_velocity']:6.2f} "
                     f"{q['limit']:9.3f} {q['touchdown_time']:5.2f} {q['ratio']:11.3f} {q['clipped']}"

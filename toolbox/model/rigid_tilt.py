@@ -25,6 +25,11 @@ additions, both taken from what the PyBullet plant (:mod:`toolbox.plants.pybulle
   contact forces lies on it): equation (1), :func:`~toolbox.model.equations.cop_moment_residual`,
   with ``L̇ = (I_b + I_c) ψ̈ t``. Its component along t is affine in ψ̈ and is solved by CasADi.
 
+As in the two-mass model, the horizontal motion of the base (here: of the axle line, ``b̄``) and the
+upper-body offset are the actuated inputs: how the wheels realise it (on PyBullet a velocity loop on the
+contact points, which also moves the axle by ``r ψ̇`` while tilting unless told otherwise) is the
+actuator's business, not the model's. Wheel spin inertia and rolling resistance are not modelled.
+
 With ``r = 0`` and zero inertias the expressions are those of the two-mass model (checked to
 round-off by ``tests/test_rigid_tilt.py``). Frames: x along the outward normal n of the tilt axis,
 z up, y = t = ẑ × n the axis direction; ψ > 0 is a positive rotation about t ((3) turns +z towards +x).
