@@ -13,8 +13,9 @@ closed loop already acts during the push, so this state is not the one the limit
 ψ̇_viable is the largest recoverable tilt rate of the exact two-mass model from the push-end state. It
 is known here only for the 0.05 s push from behind: **2.05 rad/s**, an offline optimal-control result
 (ψ = 0.035 rad, robot at rest, ``pepper.yaml``, v 2 m/s, a 4 m/s², no base-jerk bound, reach ±0.10 m,
-touchdown ≤ 0.8 rad/s), used as a constant until ``toolbox viability`` computes it; the other cases
-print no ratio.
+touchdown ≤ 0.8 rad/s; ``toolbox viability --psi 0.035 --intervals 100`` gives 2.07), kept as a
+constant of the reduced plant's runs; the other cases, and every PyBullet case, print no such ratio
+(the recovery maps compute the push-inclusive limit per cell; PyBullet gets the rigid ratio below).
 
 On PyBullet (``--backend pybullet``) each controller's largest recovered push is also measured against
 the **rigid-body limit**: the log of that run is read at its free state (the first control sample at
@@ -238,7 +239,8 @@ def main(argv: list[str] | None = None) -> int:
         f"backend {args.backend}; constant pushes at {HEIGHT} m from {START} s; bracket {args.tolerance} N"
     )
     print(
-        f"viability limit: {VIABLE_BEHIND_005} rad/s for behind_0.05 (offline OCP constant)"
+        f"viability limit: {VIABLE_BEHIND_005} rad/s for behind_0.05 on the reduced plant (two-mass OCP "
+        "constant; on PyBullet the rigid ratio)"
     )
     if args.grid is not None:
         print(f"force grid [N]: {' '.join(f'{f:g}' for f in args.grid)}")
@@ -282,7 +284,9 @@ def main(argv: list[str] | None = None) -> int:
                 args.duration,
             )
             wall = time.perf_counter() - t0
-            ratio = r["psi_dot_d"] / VIABLE_BEHIND_005 if case == "behind_0.05" else float("nan")
+            # the constant is the two-mass model's: a ratio of the reduced plant's runs only
+            reduced_behind = case == "behind_0.05" and args.backend == "reduced"
+            ratio = r["psi_dot_d"] / VIABLE_BEHIND_005 if reduced_behind else float("nan")
             impact = "-" if r["impact"] is None else f"{r['impact']:.2f}"
             ol = open_loop_psi_dot(direction, duration, r["force"], args.backend)
             line = (
