@@ -19,6 +19,11 @@ tilt:                         # objective (22)-(24): w1, w2, w3 (not published i
     jerk: 1.0e-3
   upper_body_reach_toward_tilt: 0.0  # m: as paper.yaml (0.01: hard tilt QP feasible on 98.6 % of random
                                      # falling states instead of 94.4 %, but ratio 0.894 not 0.905)
+  upper_body_acceleration_limit: 10.0  # m/s^2, |c_ddot - b_ddot| along the tilt (hard, also in the soft
+                                     # fallback). Recoveries on the reduced plant use < 2. Without it a soft
+                                     # tilt QP of a falling-back state planned 1e3-1e6 m/s^3 upper-body jerks
+                                     # (PyBullet: 1e3-3e4 m/s commands in most falls); 7-force grids of 5
+                                     # PyBullet cells: 19 of 35 pushes recovered instead of 13 (paper 12)
   upper_body_reach_cap_delay: 1      # samples: the cap above from the 2nd sample on, the robot's reach at
                                      # the 1st. A state leaning 3-5 cm towards the tilt cannot be back at 0
                                      # within T (it needs jerks ~1e14 m/s^3): with 0 the hard tilt QP is
