@@ -151,6 +151,7 @@ def test_disturbance_needs_the_linear_tilt_model():
     data = copy.deepcopy(read_yaml(RECOVERY))
     data["tilt"]["disturbance"] = {"hold": 0.2}
     data["tilt"]["model"] = "nonlinear"
+    data["tilt"]["upper_body_acceleration_limit"] = None  # the other linear-only option of recovery.yaml
     with pytest.raises(ConfigError, match="tilt.disturbance is implemented for tilt.model 'linear' only"):
         parse_controller(data)
     data["tilt"]["model"] = "linear"
