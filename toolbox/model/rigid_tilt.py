@@ -45,7 +45,11 @@ import casadi as ca
 import numpy as np
 
 from toolbox.exceptions import ConfigError
-from toolbox.model.equations import TwoMassParameters, cop_moment_residual, tilt_rotation
+from toolbox.model.equations import (
+    TwoMassParameters,
+    cop_moment_residual_with_push,
+    tilt_rotation,
+)
 from toolbox.model.kinematics import (
     DEFAULT_LINKS_PATH,
     LinkTable,
@@ -199,7 +203,8 @@ def rigid_tilt_dynamics_along_direction(
     psi,
     psi_dot,
 ):
-    """ψ̈ of the rigid-body tilt (module docstring) for a motion along the tilt direction, no push.
+    """ψ̈ of the rigid-body tilt (module docstring) for a motion along the tilt direction, no push:
+    :func:`rigid_tilt_dynamics_exact` with θ = 0, nothing moving along the axis.
 
     Args:
         P: two-mass parameters (masses, CoM heights above the ground when not tilting).
@@ -212,29 +217,103 @@ def rigid_tilt_dynamics_along_direction(
     Returns:
         ``(psi_dd, normal_force)``: ψ̈ (rad/s²) and the vertical contact force (N, valid while > 0).
     """
-    q, qd = ca.SX.sym("q", 3), ca.SX.sym("qd", 3)  # (b̄, k, ψ)
-    qdda, psi_dd = ca.SX.sym("qdda", 2), ca.SX.sym("psi_dd")
-    qdd = ca.vertcat(qdda, psi_dd)
-    bb, k, ps = q[0], q[1], q[2]
+    zero = 0.0 * psi
+    q = ca.vertcat(b_bar, zero, offset, zero, zero, psi)
+    q_dot = ca.vertcat(b_bar_dot, zero, offset_dot, zero, zero, psi_dot)
+    q_dd_actuated = ca.vertcat(b_bar_dd, zero, offset_dd, zero, zero)
+    psi_dd, _, normal_force = rigid_tilt_dynamics_exact(
+        P, d, R, q, q_dot, q_dd_actuated, ca.DM.zeros(3), ca.DM.zeros(3)
+    )
+    return psi_dd, normal_force
+
+
+# --------------------------------------------------------------------------------------------------
+# The general motion (the reduced plant's): any bar motion, heading, pushes
+# --------------------------------------------------------------------------------------------------
+
+
+def _rigid_world_point(b_bar, theta, d, pivot_height, x_bar_world, z_bar, psi):
+    """World position (3-vector) of a body point of bar position ``(x_bar_world, z_bar)`` after the
+    tilt ψ about the axle line (height ``pivot_height`` above the edge at ``n · b̄ + d``, world angle θ
+    of the outward normal n); the coordinate along the axis is unchanged."""
+    n = ca.vertcat(ca.cos(theta), ca.sin(theta))
+    t = ca.vertcat(-ca.sin(theta), ca.cos(theta))
+    x, z = rigid_tilt_rotation(ca.dot(n, x_bar_world), z_bar, ca.dot(n, b_bar) + d, pivot_height, psi)
+    xy = x * n + ca.dot(t, x_bar_world) * t
+    return ca.vertcat(xy[0], xy[1], z)
+
+
+def rigid_tilt_body_points(P: TwoMassParameters, d: float, R: RigidBodyParameters, q):
+    """The positions of :func:`~toolbox.model.equations.tilt_body_points` with the pivot at the axle line.
+
+    Args:
+        P: two-mass parameters; d: distance from the base CoM projection to the tilt axis, m;
+        R: the pivot height (the inertias are not used here);
+        q: the six coordinates of :data:`~toolbox.model.equations.TILT_COORDINATES`.
+
+    Returns:
+        ``(b, c, line_foot, line_direction)``, world 3-vectors (m): the two CoMs and the body's line
+        through the base CoM (bar heights 0 and 1 m apart along it). ψ = 0 gives the bar positions.
+    """
+    b_bar, offset, theta, psi = q[0:2], q[2:4], q[4], q[5]
     r = R.pivot_height
-    pivot_x = bb + d
 
-    def point(x_bar, z_bar):
-        x, z = rigid_tilt_rotation(x_bar, z_bar, pivot_x, r, ps)
-        return ca.vertcat(x, 0, z)
+    def point(x_bar_world, z_bar):
+        return _rigid_world_point(b_bar, theta, d, r, x_bar_world, z_bar, psi)
 
-    def acceleration(p3):
-        J = ca.jacobian(p3, q)
-        return ca.mtimes(J, qdd) + ca.mtimes(ca.jacobian(ca.mtimes(J, qd), q), qd)
+    b, c, foot = point(b_bar, P.l), point(b_bar + offset, P.h), point(b_bar, 0.0)
+    return b, c, foot, point(b_bar, 1.0) - foot
 
-    b, c = point(bb, P.l), point(bb + k, P.h)
+
+def rigid_tilt_dynamics_exact(
+    P: TwoMassParameters,
+    d: float,
+    R: RigidBodyParameters,
+    q,
+    q_dot,
+    q_dd_actuated,
+    force,
+    force_height_moment,
+):
+    """:func:`~toolbox.model.equations.tilt_dynamics_exact` for the rigid body (module docstring).
+
+    The same construction with the two additions: the points rotate about the axle line at height
+    ``R.pivot_height`` above the edge (:func:`rigid_tilt_body_points`; the push line too), the CoP lies on
+    the contact line on the ground below it, and ``L̇ = (I_b + I_c) ψ̈ t`` along the axis direction t.
+    The rest of L̇ — the yaw's ``I θ̈`` and the gyroscopic terms of a turning and tilting body,
+    products of ψ̇ θ̇ with the off-diagonal inertias — is neglected (θ̈ = 0 in the plant; the standing
+    body's off-diagonal inertias are small). ``q_dd_actuated`` = second derivatives of the first five
+    coordinates. Zero pivot height and inertias give :func:`tilt_dynamics_exact` exactly.
+
+    Returns:
+        ``(psi_dd, cop_xy, normal_force)``: ψ̈ (rad/s²), the CoP on the contact line (world x, y, m)
+        and the vertical contact force (N; valid while positive).
+    """
+    qs, qds = ca.SX.sym("q", 6), ca.SX.sym("qd", 6)
+    qdda, psi_dd, s = ca.SX.sym("qdda", 5), ca.SX.sym("psi_dd"), ca.SX.sym("s")
+    F, G = ca.SX.sym("F", 3), ca.SX.sym("G", 3)
+    qdd = ca.vertcat(qdda, psi_dd)
+    b, c, foot, direction = rigid_tilt_body_points(P, d, R, qs)
+
+    def acceleration(point):
+        J = ca.jacobian(point, qs)
+        return ca.mtimes(J, qdd) + ca.mtimes(ca.jacobian(ca.mtimes(J, qds), qs), qds)
+
     b_dd, c_dd = acceleration(b), acceleration(c)
-    contact_line = ca.vertcat(pivot_x, 0, 0)  # on the ground, below the axle line
-    L_dot = ca.vertcat(0, (R.inertia_base + R.inertia_upper) * psi_dd, 0)
-    res = cop_moment_residual(P, contact_line, b, c, b_dd, c_dd, L_dot)[1]  # along the axis (y)
-    psi_dd_sol = -ca.substitute(res, psi_dd, 0) / ca.jacobian(res, psi_dd)
-    normal = P.m_b * (b_dd[2] + P.g) + P.m_c * (c_dd[2] + P.g)
-    normal = ca.substitute(normal, psi_dd, psi_dd_sol)
-    f = ca.Function("rigid_tilt_dynamics", [q, qd, qdda], [psi_dd_sol, normal])
-    q_val = ca.vertcat(b_bar, offset, psi)
-    return f(q_val, ca.vertcat(b_bar_dot, offset_dot, psi_dot), ca.vertcat(b_bar_dd, offset_dd))
+    theta = qs[4]
+    n3 = ca.vertcat(ca.cos(theta), ca.sin(theta), 0)
+    t3 = ca.vertcat(-ca.sin(theta), ca.cos(theta), 0)
+    contact_line = ca.vertcat(qs[0], qs[1], 0) + d * n3  # on the ground, below the axle line
+    p = contact_line + s * t3
+    L_dot = (R.inertia_base + R.inertia_upper) * psi_dd * t3
+    r = cop_moment_residual_with_push(P, p, b, c, b_dd, c_dd, L_dot, foot, direction, F, G)
+    r_axis = ca.substitute(ca.dot(t3, r), s, 0)  # the moment about a line: the same from any point of it
+    psi_dd_sol = -ca.substitute(r_axis, psi_dd, 0) / ca.jacobian(r_axis, psi_dd)
+    r_normal = ca.substitute(ca.dot(n3, r), psi_dd, psi_dd_sol)
+    s_sol = -ca.substitute(r_normal, s, 0) / ca.jacobian(r_normal, s)
+    cop = ca.substitute(p[:2], s, s_sol)
+    gv = ca.vertcat(0, 0, P.g)
+    contact = P.m_b * (b_dd + gv) + P.m_c * (c_dd + gv) - F
+    normal_force = ca.substitute(contact[2], psi_dd, psi_dd_sol)
+    f = ca.Function("rigid_tilt_dynamics_exact", [qs, qds, qdda, F, G], [psi_dd_sol, cop, normal_force])
+    return f(q, q_dot, q_dd_actuated, force, force_height_moment)

@@ -12,7 +12,10 @@ in the constructor):
   and of the push line, vertical motion and pivot acceleration included
   (:func:`~toolbox.model.equations.tilt_dynamics_exact`). The edge is the line through its two wheels
   (:attr:`Robot.support_polygon`, whose distance to the base centre may differ from the config's
-  rounded ``d`` by < 1 mm); motion along the axis keeps the bar motion, the tilt is about the axis;
+  rounded ``d`` by < 1 mm); motion along the axis keeps the bar motion, the tilt is about the axis.
+  ``ReducedPlantConfig.model`` adds the rigid body's effects (:mod:`toolbox.model.rigid_tilt`): the
+  bodies' rotational inertias, the pivot at the wheel axle line, or both ('rigid'); 'ideal' is the
+  paper's two point masses about the ground edge;
 * **touchdown**: when ψ comes back to 0 the impact is inelastic (ψ = ψ̇ = 0, three wheels again); the
   tilt rate just before it is recorded (:attr:`ReducedPlant.last_impact_rate`, :attr:`events`);
 * **fall**: once ψ reaches :attr:`ReducedPlantConfig.fallen_angle` the robot is lying: the state is
@@ -48,6 +51,7 @@ from pydantic import Field, StrictBool, model_validator
 
 from toolbox.model.config import AXIS_NAMES
 from toolbox.model.equations import cop_general_with_push, tilt_dynamics_exact
+from toolbox.model.rigid_tilt import RigidBodyParameters, rigid_body_parameters, rigid_tilt_dynamics_exact
 from toolbox.model.robot import Robot
 from toolbox.model.strict import FiniteFloat, StrictOptions
 from toolbox.plants.base import Command, PlantState, Push
@@ -90,6 +94,28 @@ class ReducedPlantConfig(StrictOptions):
             upper body's part by at most the reach, a second-order effect). Not part of the reported
             ``push_force``.
         slope_direction: direction of steepest descent in the slope frame, rad from +x toward +y.
+        model: the mechanics of the tilt (two wheels down), from :mod:`toolbox.model.rigid_tilt`:
+
+            * ``'ideal'`` (default): the paper's two point masses tilting about the ground edge
+              (:func:`~toolbox.model.equations.tilt_dynamics_exact`), no rotational inertia;
+            * ``'inertia'``: plus the bodies' rotational inertias about their CoMs, about each tilt
+              axis direction, from the link table in the standing posture
+              (:func:`~toolbox.model.rigid_tilt.rigid_body_parameters`; ``L̇ = (I_b + I_c) ψ̈ t``);
+            * ``'axle'``: the pivot at the wheel axle line (height r, the wheel radius of the link table)
+              instead of the ground edge, no inertia;
+            * ``'rigid'``: both, the PyBullet body's tilt
+              (:func:`~toolbox.model.rigid_tilt.rigid_tilt_dynamics_exact`).
+
+            With the axle pivot the body rotates about the line through the two grounded wheels'
+            centres, at height r above the edge: the reported ψ is that rotation (the base's angle to
+            the ground, as the PyBullet plant's truth measures it), the reported bar positions are
+            those of the unrotated body (``b̄`` = the axle line's horizontal position minus d n, d the
+            edge's distance; ``c̄ = b̄ + offset``), pushes act on the body's line through the base CoM
+            at their bar height, rotated with the body about the axle, the CoP lies on the ground
+            below the axle line, and touchdown is ψ = 0 (the third spherical wheel's centre back at
+            height r, i.e. on the ground). Three wheels down nothing changes (no rotation). The
+            inertias need the link table to be the robot's (``ConfigError`` otherwise, e.g. with
+            robot overrides of the masses).
     """
 
     base_velocity_time_constant: FiniteFloat = Field(default=0.02, gt=0.0, le=1.0)
@@ -100,6 +126,17 @@ class ReducedPlantConfig(StrictOptions):
     clamp_base_velocity: StrictBool = True
     slope_angle: FiniteFloat = Field(default=0.0, ge=0.0, le=MAX_SLOPE_ANGLE)
     slope_direction: FiniteFloat = Field(default=0.0, ge=-2 * math.pi, le=2 * math.pi)
+    model: Literal["ideal", "inertia", "axle", "rigid"] = "ideal"
+
+    @property
+    def body_inertia(self) -> bool:
+        """True if the bodies' rotational inertias are modelled ('inertia' or 'rigid')."""
+        return self.model in ("inertia", "rigid")
+
+    @property
+    def axle_pivot(self) -> bool:
+        """True if the tilt pivot is the wheel axle line ('axle' or 'rigid')."""
+        return self.model in ("axle", "rigid")
 
     @model_validator(mode="after")
     def _internal_step_resolves_the_loops(self) -> ReducedPlantConfig:
@@ -253,6 +290,23 @@ class ReducedPlant:
         self.contact_normal_force = 0.0
         self.reset()
 
+    def rigid_body_parameters(self, axis: str) -> RigidBodyParameters:
+        """The pivot height (m) and the bodies' inertias (kg·m²) the plant's tilt about ``axis`` uses:
+        zero for the effects :attr:`ReducedPlantConfig.model` leaves out.
+
+        Raises:
+            ConfigError: if an inertia or the axle is modelled and the link table is not the robot's.
+        """
+        cfg = self.config
+        if cfg.model == "ideal":
+            return RigidBodyParameters(0.0, 0.0, 0.0)
+        full = rigid_body_parameters(self.robot, axis)
+        return RigidBodyParameters(
+            pivot_height=full.pivot_height if cfg.axle_pivot else 0.0,
+            inertia_base=full.inertia_base if cfg.body_inertia else 0.0,
+            inertia_upper=full.inertia_upper if cfg.body_inertia else 0.0,
+        )
+
     # ------------------------------------------------------------------------------------------
     # CasADi functions (built once)
     # ------------------------------------------------------------------------------------------
@@ -331,7 +385,13 @@ class ReducedPlant:
                 # the pivot is the true edge of the wheel triangle (the polygon offset), not the config's
                 # rounded d: lift-off and pivot then use the same geometry
                 d_edge = float(poly.offsets[AXIS_NAMES.index(axis)])
-                psi_dd, cop, normal_force = tilt_dynamics_exact(P, d_edge, q, q_dot, q_dd, F, G)
+                if cfg.model == "ideal":
+                    psi_dd, cop, normal_force = tilt_dynamics_exact(P, d_edge, q, q_dot, q_dd, F, G)
+                else:
+                    rigid = self.rigid_body_parameters(axis)
+                    psi_dd, cop, normal_force = rigid_tilt_dynamics_exact(
+                        P, d_edge, rigid, q, q_dot, q_dd, F, G
+                    )
             rel = cop - b_bar
             cop_base = ca.vertcat(cy * rel[0] + sy * rel[1], -sy * rel[0] + cy * rel[1])
             excess = ca.mtimes(ca.DM(poly.normals), cop_base) - ca.DM(poly.offsets)
