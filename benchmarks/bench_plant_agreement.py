@@ -1,0 +1,165 @@
+"""How far the reduced plant is from the rigid body (PyBullet), per mechanics option of the reduced plant.
+
+The pushes of issue 16, paper controller (``configs/controllers/paper.yaml``), robot standing, pushes
+from behind (+x) on the robot's line at the given height, starting at t = 0.2 s, runs of ``--duration``
+s (default 4):
+
+* **limit**: the largest recovered 0.05 s constant push at 0.9 m, by bisection on the force (bracket
+  narrower than ``--tolerance`` N, default 10; the bracket is widened if its ends do not recover / fall);
+* **low**: a 250 N half-sine of 0.15 s at 0.4 m;
+* **medium**: a 100 N half-sine of 0.2 s at 0.9 m.
+
+Each row is run on the reduced plant once per ``ReducedPlantConfig.model`` (``ideal``: the paper's two
+point masses about the ground edge; ``inertia``: plus the bodies' rotational inertias; ``axle``: the
+pivot at the wheel axle instead; ``rigid``: both) and on PyBullet (``--no-pybullet`` to skip it).
+Printed: the largest recovered force and the smallest fallen one, or per push ψ_max (true tilt, rad),
+the peak true ψ̇ (rad/s) and its time (s), and the outcome; then the real-time factor of each option: of
+the closed loop (the medium push, best of the runs of the table) and of the plant alone (zero command,
+the medium push, 2 s of 10 ms steps, best of three; target ≥ 10×).
+
+    nice -n 10 python benchmarks/bench_plant_agreement.py                   # everything (~5 min)
+    nice -n 10 python benchmarks/bench_plant_agreement.py --rows low,medium --no-pybullet
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from toolbox.experiments.runner import run_scenario  # noqa: E402
+from toolbox.experiments.scenario import mpcs_for, parse_scenario  # noqa: E402
+
+MODELS = ("ideal", "inertia", "axle", "rigid")
+START = 0.2  # s
+PUSHES = {  # name: (duration s, height m, profile, force N or None for the bisection)
+    "limit": (0.05, 0.9, "constant", None),
+    "low": (0.15, 0.4, "half_sine", 250.0),
+    "medium": (0.2, 0.9, "half_sine", 100.0),
+}
+BRACKET = (200.0, 500.0)  # N, first bracket of the bisection
+
+
+def run(row: str, force: float, backend: str, model: str | None, run_time: float) -> dict:
+    """One run: the summary, plus the peak true ψ̇ and its time."""
+    duration, height, profile, _ = PUSHES[row]
+    data = {
+        "name": f"agreement_{row}",
+        "robot": str(ROOT / "configs/robots/pepper.yaml"),
+        "controller": str(ROOT / "configs/controllers/paper.yaml"),
+        "duration": run_time,
+        "pushes": [
+            {
+                "force": [force, 0.0, 0.0],
+                "height": height,
+                "start": START,
+                "duration": duration,
+                "profile": profile,
+            }
+        ],
+    }
+    if model is not None:
+        data["plant"] = {"reduced": {"model": model}}
+    sc = parse_scenario(data, ROOT / "scenarios")
+    result = run_scenario(sc, backend=backend, mpcs=mpcs_for(sc))
+    s = dict(result.summary)
+    k = int(np.argmax(result.log["psi_dot"]))
+    s["psi_dot_peak"], s["t_psi_dot_peak"] = float(result.log["psi_dot"][k]), float(result.log["t"][k])
+    return s
+
+
+def bisect(backend: str, model: str | None, tolerance: float, run_time: float) -> dict:
+    """Largest recovered force of the 'limit' push (lo recovers, hi does not)."""
+    lo, hi = BRACKET
+    n = 0
+
+    def ok(force: float) -> bool:
+        nonlocal n
+        n += 1
+        return bool(run("limit", force, backend, model, run_time)["recovered"])
+
+    while not ok(lo) and lo > 20.0:
+        hi, lo = lo, lo / 1.5
+    while ok(hi) and hi < 3000.0:
+        lo, hi = hi, hi * 1.5
+    while hi - lo > tolerance:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return {"recovered": lo, "fails": hi, "trials": n}
+
+
+def plant_rtf(model: str) -> float:
+    """Real-time factor of the reduced plant alone (zero command, the medium push, 2 s, best of three)."""
+    from toolbox.model.config import load_robot
+    from toolbox.model.robot import Robot
+    from toolbox.plants.base import Command, Push
+    from toolbox.plants.reduced import ReducedPlant, ReducedPlantConfig
+
+    robot = Robot(load_robot(ROOT / "configs/robots/pepper.yaml"))
+    plant = ReducedPlant(robot, ReducedPlantConfig(model=model))
+    duration, height, profile, force = PUSHES["medium"]
+    push = [Push(force=(force, 0.0, 0.0), height=height, start=START, duration=duration, profile=profile)]
+    best = 0.0
+    for _ in range(3):
+        plant.reset()
+        t0 = time.perf_counter()
+        for _ in range(200):
+            plant.step(Command(), 0.01, push)
+        best = max(best, 2.0 / (time.perf_counter() - t0))
+    return best
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rows", default="limit,low,medium", help="comma-separated rows of: limit, low, medium")
+    ap.add_argument("--models", default=",".join(MODELS), help="reduced-plant models, comma-separated")
+    ap.add_argument("--no-pybullet", action="store_true", help="skip the PyBullet column")
+    ap.add_argument("--tolerance", type=float, default=10.0, help="bisection tolerance, N")
+    ap.add_argument("--duration", type=float, default=4.0, help="run duration, s")
+    args = ap.parse_args(argv)
+    rows = [r for r in args.rows.split(",") if r]
+    models = [m for m in args.models.split(",") if m]
+    for name, allowed, given in (("--rows", PUSHES, rows), ("--models", MODELS, models)):
+        bad = [x for x in given if x not in allowed]
+        if bad:
+            print(f"{name}: unknown {bad}, allowed {list(allowed)}", file=sys.stderr)
+            return 2
+    columns = [("reduced", m) for m in models] + ([] if args.no_pybullet else [("pybullet", None)])
+    closed_rtf: dict[str, float] = {}
+    t_start = time.perf_counter()
+    print("| push | " + " | ".join(m or "pybullet" for _, m in columns) + " |")
+    print("| --- |" + " --- |" * len(columns))
+    for row in rows:
+        cells = []
+        for backend, model in columns:
+            if PUSHES[row][3] is None:
+                r = bisect(backend, model, args.tolerance, args.duration)
+                cells.append(f"{r['recovered']:.0f} N ({r['fails']:.0f} N falls)")
+            else:
+                s = run(row, PUSHES[row][3], backend, model, args.duration)
+                cells.append(
+                    f"ψ_max {s['psi_max']:.3f}, ψ̇ peak {s['psi_dot_peak']:.2f} "
+                    f"at {s['t_psi_dot_peak']:.2f} s, {s['outcome']}"
+                )
+                if backend == "reduced" and row == "medium":
+                    closed_rtf[model] = s["realtime_factor"]
+        duration, height, profile, force = PUSHES[row]
+        what = "bisection" if force is None else f"{force:g} N"
+        label = f"{row}: {what} {profile} {duration:g} s at {height:g} m"
+        print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
+    print()
+    for model in models:
+        loop = f"closed loop {closed_rtf[model]:.1f}×, " if model in closed_rtf else ""
+        print(f"real-time factor, reduced plant '{model}': {loop}plant alone {plant_rtf(model):.0f}×")
+    print(f"wall time {time.perf_counter() - t_start:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
