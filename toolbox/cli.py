@@ -565,9 +565,14 @@ def cmd_viability(args: argparse.Namespace) -> int:
 
     def plant_line(res) -> str:
         from toolbox.experiments.viability_check import certify_on_plant
+        from toolbox.plants.reduced import ReducedPlantConfig
+
+        # the reduced plant with the viability model's mechanics ('rigid': the plant's model 'rigid')
+        plant_model = "rigid" if args.model == "rigid" else "ideal"
+        plant_config = ReducedPlantConfig(model=plant_model)
 
         def outcome(scale: float) -> str:
-            c = certify_on_plant(robot, args.axis, res, psi_dot=res.psi_dot_max * scale)
+            c = certify_on_plant(robot, args.axis, res, psi_dot=res.psi_dot_max * scale, config=plant_config)
             if not c.touched_down:
                 return f"{scale:g} x: no touchdown"
             return (
@@ -575,7 +580,7 @@ def cmd_viability(args: argparse.Namespace) -> int:
                 f"(psi residual {c.psi_residual:.2e} rad)"
             )
 
-        return "reduced plant, open-loop replay from psi_dot_max " + "; ".join(
+        return f"reduced plant (model {plant_model}), open-loop replay from psi_dot_max " + "; ".join(
             outcome(s) for s in (0.98, 1.0, 1.02)
         )
 
