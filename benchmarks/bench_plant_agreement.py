@@ -19,11 +19,17 @@ the medium push, 2 s of 10 ms steps, best of three; target ≥ 10×).
 
     nice -n 10 python benchmarks/bench_plant_agreement.py                   # everything (~5 min)
     nice -n 10 python benchmarks/bench_plant_agreement.py --rows low,medium --no-pybullet
+    nice -n 10 python benchmarks/bench_plant_agreement.py --models ideal --pybullet-options \
+        '{"joint_effort_scale": 50}'                  # one effect switched on PyBullet: stiff hips
+
+``--pybullet-options`` passes PybulletPlantConfig fields to the PyBullet column (the
+``plant: {pybullet: ...}`` section of the runs' scenario), to switch one effect at a time there.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -46,6 +52,10 @@ PUSHES = {  # name: (duration s, height m, profile, force N or None for the bise
 BRACKET = (200.0, 500.0)  # N, first bracket of the bisection
 
 
+PYBULLET_OPTIONS: dict = {}
+"""PybulletPlantConfig fields of the PyBullet column (``--pybullet-options``)."""
+
+
 def run(row: str, force: float, backend: str, model: str | None, run_time: float) -> dict:
     """One run: the summary, plus the peak true ψ̇ and its time."""
     duration, height, profile, _ = PUSHES[row]
@@ -66,6 +76,8 @@ def run(row: str, force: float, backend: str, model: str | None, run_time: float
     }
     if model is not None:
         data["plant"] = {"reduced": {"model": model}}
+    elif PYBULLET_OPTIONS:
+        data["plant"] = {"pybullet": dict(PYBULLET_OPTIONS)}
     sc = parse_scenario(data, ROOT / "scenarios")
     result = run_scenario(sc, backend=backend, mpcs=mpcs_for(sc))
     s = dict(result.summary)
@@ -120,6 +132,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rows", default="limit,low,medium", help="comma-separated rows of: limit, low, medium")
     ap.add_argument("--models", default=",".join(MODELS), help="reduced-plant models, comma-separated")
     ap.add_argument("--no-pybullet", action="store_true", help="skip the PyBullet column")
+    ap.add_argument(
+        "--pybullet-options",
+        default="{}",
+        help="PybulletPlantConfig fields of the PyBullet column, JSON (e.g. '{\"joint_effort_scale\": 50}')",
+    )
     ap.add_argument("--tolerance", type=float, default=10.0, help="bisection tolerance, N")
     ap.add_argument("--duration", type=float, default=4.0, help="run duration, s")
     args = ap.parse_args(argv)
@@ -130,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         if bad:
             print(f"{name}: unknown {bad}, allowed {list(allowed)}", file=sys.stderr)
             return 2
+    PYBULLET_OPTIONS.update(json.loads(args.pybullet_options))
     columns = [("reduced", m) for m in models] + ([] if args.no_pybullet else [("pybullet", None)])
     closed_rtf: dict[str, float] = {}
     t_start = time.perf_counter()
