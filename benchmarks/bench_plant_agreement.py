@@ -22,6 +22,8 @@ the medium push, 2 s of 10 ms steps, best of three; target ≥ 10×).
     nice -n 10 python benchmarks/bench_plant_agreement.py --models ideal --pybullet-options \
         '{"joint_effort_scale": 50}'                  # one effect switched on PyBullet: stiff hips
 
+``--open-loop`` runs the pushes with the controller off instead (the 'limit' row at 300 N) and prints
+ψ/ψ̇ at the push end and 0.1 s, 0.2 s later: the plants' mechanics without the closed loop.
 ``--pybullet-options`` passes PybulletPlantConfig fields to the PyBullet column (the
 ``plant: {pybullet: ...}`` section of the runs' scenario), to switch one effect at a time there.
 """
@@ -106,6 +108,40 @@ def bisect(backend: str, model: str | None, tolerance: float, run_time: float) -
     return {"recovered": lo, "fails": hi, "trials": n}
 
 
+LIMIT_OPEN_LOOP_FORCE = 300.0  # N, the 'limit' push's force in the open-loop table
+
+
+def open_loop(row: str, backend: str, model: str | None) -> str:
+    """The push of ``row`` with the controller off (zero command: the wheels hold, the upper body
+    stays): ψ (rad) and ψ̇ (rad/s) at the push end and 0.1 s, 0.2 s after it (true state)."""
+    from toolbox.experiments.runner import make_plant
+    from toolbox.model.config import load_robot
+    from toolbox.model.robot import Robot
+    from toolbox.plants.base import Command, Push
+
+    robot = Robot(load_robot(ROOT / "configs/robots/pepper.yaml"))
+    if backend == "reduced":
+        from toolbox.plants.reduced import ReducedPlantConfig
+
+        plant = make_plant("reduced", robot, config=ReducedPlantConfig(model=model))
+    else:
+        from toolbox.plants.pybullet.options import PybulletPlantConfig
+
+        plant = make_plant("pybullet", robot, estimator=False, config=PybulletPlantConfig(**PYBULLET_OPTIONS))
+    duration, height, profile, force = PUSHES[row]
+    force = LIMIT_OPEN_LOOP_FORCE if force is None else force
+    pushes = [Push(force=(force, 0.0, 0.0), height=height, start=START, duration=duration, profile=profile)]
+    plant.reset()
+    dt, marks, out = 0.01, [START + duration + k * 0.1 for k in range(3)], []
+    for mark in marks:
+        while plant.truth().t < mark - 1e-9:
+            plant.step(Command(), dt, pushes)
+        s = plant.truth()
+        out.append(f"{s.psi:.3f}/{s.psi_dot:.2f}")
+    plant.close()
+    return " ".join(out)
+
+
 def plant_rtf(model: str) -> float:
     """Real-time factor of the reduced plant alone (zero command, the medium push, 2 s, best of three)."""
     from toolbox.model.config import load_robot
@@ -137,6 +173,11 @@ def main(argv: list[str] | None = None) -> int:
         default="{}",
         help="PybulletPlantConfig fields of the PyBullet column, JSON (e.g. '{\"joint_effort_scale\": 50}')",
     )
+    ap.add_argument(
+        "--open-loop",
+        action="store_true",
+        help="instead: each push with the controller off, ψ/ψ̇ at its end and 0.1, 0.2 s later",
+    )
     ap.add_argument("--tolerance", type=float, default=10.0, help="bisection tolerance, N")
     ap.add_argument("--duration", type=float, default=4.0, help="run duration, s")
     args = ap.parse_args(argv)
@@ -149,6 +190,17 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     PYBULLET_OPTIONS.update(json.loads(args.pybullet_options))
     columns = [("reduced", m) for m in models] + ([] if args.no_pybullet else [("pybullet", None)])
+    if args.open_loop:
+        print("controller off; ψ [rad]/ψ̇ [rad/s] at the push end, +0.1 s, +0.2 s")
+        print("| push | " + " | ".join(m or "pybullet" for _, m in columns) + " |")
+        print("| --- |" + " --- |" * len(columns))
+        for row in rows:
+            duration, height, profile, force = PUSHES[row]
+            force = LIMIT_OPEN_LOOP_FORCE if force is None else force
+            cells = [open_loop(row, backend, model) for backend, model in columns]
+            label = f"{row}: {force:g} N {profile} {duration:g} s at {height:g} m"
+            print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
+        return 0
     closed_rtf: dict[str, float] = {}
     t_start = time.perf_counter()
     print("| push | " + " | ".join(m or "pybullet" for _, m in columns) + " |")
