@@ -13,11 +13,12 @@ Each row is run on the reduced plant once per ``ReducedPlantConfig.model`` (``id
 point masses about the ground edge; ``inertia``: plus the bodies' rotational inertias; ``axle``: the
 pivot at the wheel axle instead; ``rigid``: both) and on PyBullet (``--no-pybullet`` to skip it).
 Printed: the largest recovered force and the smallest fallen one, or per push ψ_max (true tilt, rad),
-the peak true ψ̇ (rad/s) and its time (s), and the outcome; then the real-time factor of each option: of
-the closed loop (the medium push, best of the runs of the table) and of the plant alone (zero command,
-the medium push, 2 s of 10 ms steps, best of three; target ≥ 10×).
+the peak true ψ̇ (rad/s) and its time (s), ψ̇ at the push end, the outcome and the supervisor's states;
+then the real-time factor of each option: of the closed loop (the medium push, best of the runs of the
+table) and of the plant alone (zero command, the medium push, 2 s of 10 ms steps, best of three;
+target ≥ 10×).
 
-    nice -n 10 python benchmarks/bench_plant_agreement.py                   # everything (~5 min)
+    nice -n 10 python benchmarks/bench_plant_agreement.py                   # everything (25–45 s)
     nice -n 10 python benchmarks/bench_plant_agreement.py --rows low,medium --no-pybullet
     nice -n 10 python benchmarks/bench_plant_agreement.py --models ideal --pybullet-options \
         '{"joint_effort_scale": 50}'                  # one effect switched on PyBullet: stiff hips
@@ -215,7 +216,8 @@ def main(argv: list[str] | None = None) -> int:
                 s = run(row, PUSHES[row][3], backend, model, args.duration)
                 cells.append(
                     f"ψ_max {s['psi_max']:.3f}, ψ̇ peak {s['psi_dot_peak']:.2f} "
-                    f"at {s['t_psi_dot_peak']:.2f} s, {s['outcome']}"
+                    f"at {s['t_psi_dot_peak']:.2f} s, ψ̇ at push end {s['psi_dot_d']:.2f}, {s['outcome']}, "
+                    + "→".join(x["state"] for x in s["states"])
                 )
                 if backend == "reduced" and row == "medium":
                     closed_rtf[model] = s["realtime_factor"]
