@@ -123,3 +123,22 @@ def test_ideal_is_the_default_and_three_wheels_are_unchanged(robot, plants):
     for m in MODELS[1:]:
         np.testing.assert_array_equal(states[m].b, states["ideal"].b)
         np.testing.assert_allclose(states[m].cop, states["ideal"].cop, atol=1e-12)
+
+
+def test_general_rigid_dynamics_without_the_additions_is_the_two_mass_model(robot):
+    """Any bar motion, heading and pushes: r = 0 and zero inertias give tilt_dynamics_exact."""
+    from toolbox.model.equations import tilt_dynamics_exact
+    from toolbox.model.rigid_tilt import RigidBodyParameters, rigid_tilt_dynamics_exact
+
+    P, d = robot.params, robot.axis("left").d
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        q = rng.uniform(-0.5, 0.5, 6)
+        q[5] = rng.uniform(0.0, 0.6)
+        qd, qdd = rng.uniform(-2.0, 2.0, 6), rng.uniform(-4.0, 4.0, 5)
+        F = rng.uniform(-200.0, 200.0, 3)
+        G = F * rng.uniform(0.3, 1.2)
+        ours = rigid_tilt_dynamics_exact(P, d, RigidBodyParameters(0.0, 0.0, 0.0), q, qd, qdd, F, G)
+        ref = tilt_dynamics_exact(P, d, q, qd, qdd, F, G)
+        for a, b in zip(ours, ref, strict=True):
+            np.testing.assert_allclose(np.ravel(a.full()), np.ravel(b.full()), rtol=1e-10, atol=1e-9)
