@@ -1,4 +1,4 @@
-"""The tilt of the rigid-body robot (the PyBullet plant's body) along one tilt direction.
+"""The tilt of the rigid-body robot (the PyBullet plant's body) about one tilt axis.
 
 The exact two-mass model of :func:`toolbox.model.equations.tilt_dynamics_along_direction` with two
 additions, both taken from what the PyBullet plant (:mod:`toolbox.plants.pybullet`) simulates:
@@ -31,7 +31,10 @@ contact points, which also moves the axle by ``r ψ̇`` while tilting unless tol
 actuator's business, not the model's. Wheel spin inertia and rolling resistance are not modelled.
 
 With ``r = 0`` and zero inertias the expressions are those of the two-mass model (checked to
-round-off by ``tests/test_rigid_tilt.py``). Frames: x along the outward normal n of the tilt axis,
+round-off by ``tests/test_rigid_tilt.py``). :func:`rigid_tilt_dynamics_exact` is the general motion
+(any bar motion, heading and pushes: the reduced plant's ``model: rigid``),
+:func:`rigid_tilt_dynamics_along_direction` its specialisation along the tilt direction without pushes
+(the viability problem's). Frames: x along the outward normal n of the tilt axis,
 z up, y = t = ẑ × n the axis direction; ψ > 0 is a positive rotation about t ((3) turns +z towards +x).
 SI units.
 """
