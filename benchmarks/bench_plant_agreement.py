@@ -25,6 +25,10 @@ target ≥ 10×).
 
 ``--open-loop`` runs the pushes with the controller off instead (the 'limit' row at 300 N) and prints
 ψ/ψ̇ at the push end and 0.1 s, 0.2 s later: the plants' mechanics without the closed loop.
+``--grid`` runs instead the push grid of issue 16 (160 constant pushes from behind and from the side,
+heights 0.3–1.1 m, durations 0.02–0.5 s, force · height · duration 4–16 N·m·s) on each model and on
+PyBullet, and prints per model the share of pushes with PyBullet's outcome and, where both recover,
+of ψ_max within 20 % (the issue's targets: 90 % and within 20 %), then the disagreeing pushes.
 ``--pybullet-options`` passes PybulletPlantConfig fields to the PyBullet column (the
 ``plant: {pybullet: ...}`` section of the runs' scenario), to switch one effect at a time there.
 """
@@ -60,16 +64,30 @@ PYBULLET_OPTIONS: dict = {}
 
 
 def run(row: str, force: float, backend: str, model: str | None, run_time: float) -> dict:
-    """One run: the summary, plus the peak true ψ̇ and its time."""
+    """One run of a row's push: the summary, plus the peak true ψ̇ and its time."""
     duration, height, profile, _ = PUSHES[row]
+    return run_push((force, 0.0), height, duration, profile, backend, model, run_time)
+
+
+def run_push(
+    force_xy: tuple[float, float],
+    height: float,
+    duration: float,
+    profile: str,
+    backend: str,
+    model: str | None,
+    run_time: float,
+) -> dict:
+    """One run of one push (world force (fx, fy) N at ``height`` m from ``START`` for ``duration`` s):
+    the summary, plus the peak true ψ̇ (rad/s) and its time (s)."""
     data = {
-        "name": f"agreement_{row}",
+        "name": "agreement",
         "robot": str(ROOT / "configs/robots/pepper.yaml"),
         "controller": str(ROOT / "configs/controllers/paper.yaml"),
         "duration": run_time,
         "pushes": [
             {
-                "force": [force, 0.0, 0.0],
+                "force": [float(force_xy[0]), float(force_xy[1]), 0.0],
                 "height": height,
                 "start": START,
                 "duration": duration,
@@ -87,6 +105,62 @@ def run(row: str, force: float, backend: str, model: str | None, run_time: float
     k = int(np.argmax(result.log["psi_dot"]))
     s["psi_dot_peak"], s["t_psi_dot_peak"] = float(result.log["psi_dot"][k]), float(result.log["t"][k])
     return s
+
+
+GRID_HEIGHTS = (0.3, 0.5, 0.7, 0.9, 1.1)  # m
+GRID_DURATIONS = (0.02, 0.05, 0.2, 0.5)  # s
+GRID_MOMENT_IMPULSES = (4.0, 8.0, 12.0, 16.0)  # N·m·s: F = this / (height · duration), constant pushes
+GRID_DIRECTIONS = {"behind": (1.0, 0.0), "side": (0.0, 1.0)}
+PSI_TOLERANCE = 0.2  # relative ψ_max agreement where both plants recover
+
+
+def push_grid(models: list[str], run_time: float) -> int:
+    """The push grid on each reduced-plant model and on PyBullet: per model the share of pushes with the
+    same outcome (recovered or not) as PyBullet and, where both recover, the share with ψ_max within
+    20 %; then the pushes where the outcome differs."""
+    cells = [
+        (direction, h, dur, m_imp / (h * dur))
+        for direction in GRID_DIRECTIONS
+        for h in GRID_HEIGHTS
+        for dur in GRID_DURATIONS
+        for m_imp in GRID_MOMENT_IMPULSES
+    ]
+    results: dict[str, list[dict]] = {name: [] for name in (*models, "pybullet")}
+    for direction, h, dur, force in cells:
+        ux, uy = GRID_DIRECTIONS[direction]
+        f = (force * ux, force * uy)
+        for name in results:
+            backend, model = ("pybullet", None) if name == "pybullet" else ("reduced", name)
+            results[name].append(run_push(f, h, dur, "constant", backend, model, run_time))
+    truth = results["pybullet"]
+    print(
+        f"push grid: {len(cells)} constant pushes (from behind and from the side; heights {GRID_HEIGHTS} m,"
+    )
+    print(f"durations {GRID_DURATIONS} s, force · height · duration {GRID_MOMENT_IMPULSES} N·m·s)")
+    print(f"PyBullet recovers {sum(bool(s['recovered']) for s in truth)} of {len(cells)}")
+    print("| reduced model | recovered | same outcome as PyBullet | ψ_max within 20 % (both recover) |")
+    print("| --- | --- | --- | --- |")
+    for model in models:
+        ours = results[model]
+        same = sum(bool(a["recovered"]) == bool(b["recovered"]) for a, b in zip(ours, truth, strict=True))
+        both = [(a, b) for a, b in zip(ours, truth, strict=True) if a["recovered"] and b["recovered"]]
+        close = sum(abs(a["psi_max"] - b["psi_max"]) <= PSI_TOLERANCE * b["psi_max"] for a, b in both)
+        rec = sum(bool(a["recovered"]) for a in ours)
+        print(
+            f"| {model} | {rec} | {same} of {len(cells)} ({same / len(cells):.0%}) | "
+            f"{close} of {len(both)} ({close / max(len(both), 1):.0%}) |"
+        )
+    print()
+    print(
+        "pushes with another outcome than PyBullet's (direction, height m, duration s, force N: "
+        "PyBullet / models)"
+    )
+    for i, (direction, h, dur, force) in enumerate(cells):
+        marks = ["R" if results[m][i]["recovered"] else "-" for m in models]
+        p = "R" if truth[i]["recovered"] else "-"
+        if any(m != p for m in marks):
+            print(f"  {direction} {h:g} {dur:g} {force:.0f}: {p} / " + " ".join(marks))
+    return 0
 
 
 def bisect(backend: str, model: str | None, tolerance: float, run_time: float) -> dict:
@@ -179,6 +253,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="instead: each push with the controller off, ψ/ψ̇ at its end and 0.1, 0.2 s later",
     )
+    ap.add_argument(
+        "--grid",
+        action="store_true",
+        help="instead: the push grid (from behind and the side, heights 0.3–1.1 m, 0.02–0.5 s) on each "
+        "model and on PyBullet, the share of the same outcomes and of ψ_max within 20 %%",
+    )
     ap.add_argument("--tolerance", type=float, default=10.0, help="bisection tolerance, N")
     ap.add_argument("--duration", type=float, default=4.0, help="run duration, s")
     args = ap.parse_args(argv)
@@ -190,6 +270,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name}: unknown {bad}, allowed {list(allowed)}", file=sys.stderr)
             return 2
     PYBULLET_OPTIONS.update(json.loads(args.pybullet_options))
+    if args.grid:
+        return push_grid(models, args.duration)
     columns = [("reduced", m) for m in models] + ([] if args.no_pybullet else [("pybullet", None)])
     if args.open_loop:
         print("controller off; ψ [rad]/ψ̇ [rad/s] at the push end, +0.1 s, +0.2 s")
