@@ -151,14 +151,16 @@ def push_grid(models: list[str], run_time: float) -> int:
             f"{close} of {len(both)} ({close / max(len(both), 1):.0%}) |"
         )
     print()
-    print(
-        "pushes with another outcome than PyBullet's (direction, height m, duration s, force N: "
-        "PyBullet / models)"
-    )
+    print("pushes with another outcome than PyBullet's (direction, height m, duration s, force N: PyBullet /")
+    print("models; R recovered, F fell, g the supervisor gave up standing, n not recovered)")
+
+    def mark(s: dict) -> str:
+        return {"recovered": "R", "fell": "F", "gave_up_standing": "g"}.get(s["outcome"], "n")
+
     for i, (direction, h, dur, force) in enumerate(cells):
-        marks = ["R" if results[m][i]["recovered"] else "-" for m in models]
-        p = "R" if truth[i]["recovered"] else "-"
-        if any(m != p for m in marks):
+        marks = [mark(results[m][i]) for m in models]
+        p = mark(truth[i])
+        if any((m == "R") != (p == "R") for m in marks):
             print(f"  {direction} {h:g} {dur:g} {force:.0f}: {p} / " + " ".join(marks))
     return 0
 
