@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +20,7 @@ from toolbox.control.impact import (
     ExactRotationImpactEstimator,
     PaperImpactEstimator,
 )
+from toolbox.export.daqp_split import split_qp
 from toolbox.export.prepare import NL_KINDS as _NL_KINDS
 from toolbox.export.prepare import MpcExport, PreparedExport
 from toolbox.export.templating import c_double, render
@@ -124,6 +125,72 @@ def _jerk_offsets(mpc: Mpc, name: str) -> tuple[int, int]:
     return sl.start, -1
 
 
+def _generate_daqp_qp(
+    prep: PreparedExport,
+    e: MpcExport,
+    kind: str,
+    qp,
+    composed: ca.Function,
+    root: Path,
+    gen: Path,
+    sizes: dict,
+    wrappers: list,
+    prototypes: list,
+    qp_entries: list,
+) -> str:
+    """One QP of a linear MPC: its data and post-solve Functions (:func:`split_qp`) into
+    ``gen/<P>_qp_<tag>_<kind>.c`` and the wrapper that calls DAQP between them on the QP's static
+    workspace (``templates/qp_daqp_wrap.c.in``); returns the wrapper's entry point."""
+    P = prep.prefix
+    entry = f"{P}_casadi_{e.tag}_{kind}"
+    name = f"{P}_qp_{e.tag}_{kind}"
+    split = split_qp(qp, prep.controller_config.solver)
+    _, h_file = _generate([split.data, split.post], name, gen)
+    generated = _sizes(h_file)
+    sizes.update(generated)
+    n, na = split.n_x, split.n_a
+    sp = split.a_sparsity
+    work = max(generated[f.name()]["W"] for f in (split.data, split.post))
+    # the data outputs and z live in ws->w after the Functions' own work vector
+    sizes[f"{entry}_buffers"] = {"W": work + 4 * n + 2 * na + sp.nnz()}
+    s = split.settings
+    iter_limit = int(s["iter_limit"])
+    h = split.H.ravel(order="F")
+    wrappers.append({"file": f"src/casadi/{name}_wrap.c", "gen": name})
+    (root / wrappers[-1]["file"]).write_text(
+        render(
+            "qp_daqp_wrap.c.in",
+            P=P,
+            entry=entry,
+            kind=kind,
+            mpc_name=e.mpc.hard.name,
+            qp_name=qp.name,
+            composed_name=composed.name(),
+            data_name=split.data.name(),
+            post_name=split.post.name(),
+            gen=name,
+            n=n,
+            na=na,
+            work=work,
+            primal_tol=c_double(s["primal_tol"]),
+            dual_tol=c_double(s["dual_tol"]),
+            iter_limit=iter_limit,
+            hessian=",\n".join(
+                "    " + ", ".join(c_double(x) for x in h[i : i + 8]) for i in range(0, h.size, 8)
+            ),
+            a_colind=", ".join(str(i) for i in sp.colind()),
+            a_row=", ".join(str(i) for i in sp.row()) or "0",
+            a_nnz=max(sp.nnz(), 1),
+        )
+    )
+    prototypes.append(
+        f"int {entry}(const double* p, double* x, double* traj, double* violation, "
+        f"{P}_workspace* ws, int* exitflag);\nextern {P}_daqp_qp {entry}_qp;"
+    )
+    qp_entries.append({"entry": entry, "slot": e.slot, "kind": kind, "n": n, "na": na, "name": qp.name})
+    return entry
+
+
 def _generate_nonlinear(
     prep, e: MpcExport, index, gen, root, sizes, wrappers, table_rows, nl_rows, prototypes
 ):
@@ -189,13 +256,15 @@ def _generate_nonlinear(
 @dataclass
 class GeneratedMpcs:
     """What :func:`generate_mpcs` produced: the sizes of each generated Function, the wrapper files,
-    the rows of the C tables of MPCs and NLPs, and the prototypes of the wrappers."""
+    the rows of the C tables of MPCs and NLPs, the prototypes of the wrappers, and the QPs solved by
+    DAQP directly (``entry``, ``slot``, ``kind``, ``n``, ``na``)."""
 
     sizes: dict[str, dict[str, int]]
     wrappers: list[dict[str, str]]
     table_rows: list[str]
     nl_rows: list[str]
     prototypes: list[str]
+    qp_entries: list[dict[str, Any]] = field(default_factory=list)
 
 
 def generate_mpcs(prep: PreparedExport, root: Path, gen: Path) -> GeneratedMpcs:
@@ -205,6 +274,7 @@ def generate_mpcs(prep: PreparedExport, root: Path, gen: Path) -> GeneratedMpcs:
     wrappers: list[dict[str, str]] = []
     table_rows, prototypes = [], []
     nl_rows: list[str] = []
+    qp_entries: list[dict[str, Any]] = []
     for e in prep.exports:
         if e.sqp is not None:
             _generate_nonlinear(
@@ -213,26 +283,19 @@ def generate_mpcs(prep: PreparedExport, root: Path, gen: Path) -> GeneratedMpcs:
             continue
         m = e.mpc
         entries = {}
-        for kind, fn in (("hard", e.hard), ("soft", e.soft)):
-            entry = f"{P}_casadi_{e.tag}_{kind}"
-            entries[kind] = entry
-            _generate_wrapped(
+        for kind, backend in zip(("hard", "soft"), m.backends, strict=True):
+            entries[kind] = _generate_daqp_qp(
+                prep,
+                e,
+                kind,
+                backend.qp,
+                backend.function,
                 root,
                 gen,
-                f"{P}_qp_{e.tag}_{kind}",
-                [fn],
-                "qp_wrap.c.in",
-                f"int {entry}(const double* p, double* x, double* traj, double* violation, "
-                f"{P}_workspace* ws, int* exitflag);",
                 sizes,
                 wrappers,
                 prototypes,
-                daqp=True,
-                P=P,
-                entry=entry,
-                function_name=fn.name(),
-                mpc_name=m.hard.name,
-                kind=kind,
+                qp_entries,
             )
         entries["outputs"] = _outputs_wrapper(
             root,
@@ -262,7 +325,7 @@ def generate_mpcs(prep: PreparedExport, root: Path, gen: Path) -> GeneratedMpcs:
         if e.hard.nnz_out(0) != m.hard.n_decision or m.hard.n_decision % m.N:
             raise RuntimeError(f"{e.tag}: unexpected decision vector size {e.hard.nnz_out(0)}")
 
-    return GeneratedMpcs(sizes, wrappers, table_rows, nl_rows, prototypes)
+    return GeneratedMpcs(sizes, wrappers, table_rows, nl_rows, prototypes, qp_entries)
 
 
 def generate_impact(

@@ -168,7 +168,16 @@ def _write_into(prep: PreparedExport, root: Path, example: bool, say) -> ExportR
     from toolbox import __version__ as toolbox_version  # noqa: PLC0415
 
     write_templates(
-        prep, root, ws, g.table_rows, g.nl_rows, g.prototypes, g.wrappers, names, toolbox_version
+        prep,
+        root,
+        ws,
+        g.table_rows,
+        g.nl_rows,
+        g.prototypes,
+        g.wrappers,
+        names,
+        toolbox_version,
+        qp_entries=g.qp_entries,
     )
 
     # ---- DAQP (host build) ------------------------------------------------------------------------

@@ -36,7 +36,7 @@ from toolbox.qp.casadi_conic import DAQP_EXIT
 TEMPLATES = Path(__file__).resolve().parent / "templates"
 """The C, make and CMake templates, beside this module."""
 
-_TEMPLATE_FILES = ("step", "supervisor", "impact", "mpc", "tables")
+_TEMPLATE_FILES = ("step", "supervisor", "impact", "mpc", "tables", "daqp")
 
 
 def c_double(x: float) -> str:
@@ -179,9 +179,13 @@ def write_templates(
     wrappers: list[dict[str, str]],
     names: dict[str, list[str]],
     toolbox_version: str,
+    qp_entries: list[dict[str, Any]] | None = None,
 ) -> None:
-    """Fill every template into ``root`` (include/, src/, example/, bench/, Makefile, CMakeLists.txt)."""
+    """Fill every template into ``root`` (include/, src/, example/, bench/, Makefile, CMakeLists.txt).
+
+    ``qp_entries``: the QPs that call DAQP directly (:func:`toolbox.export.cgen.generate_mpcs`)."""
     P, PU = prep.prefix, prep.prefix.upper()
+    qp_entries = qp_entries or []
     ctrl, robot = prep.controller_config, prep.robot
     sup = ctrl.supervisor
     sz, isz, max_decision, max_x, max_traj = ws.sz, ws.isz, ws.max_decision, ws.max_x, ws.max_traj
@@ -222,6 +226,12 @@ def write_templates(
         SZ_IW=max(sz["IW"], 1),
         SZ_W=max(sz["W"], 1),
         nonlinear_fields=_nonlinear_fields(n_nl, max_nlx, max_nlg),
+        nonlinear_alloc_note=(
+            "; the nonlinear tilt MPC's SQP Functions still call DAQP through CasADi's generated\n"
+            " * interface, whose set-up allocates and frees at every QP solve"
+            if n_nl
+            else ""
+        ),
     )
     (root / "include" / f"{P}.h").write_text(header)
 
@@ -266,10 +276,14 @@ def write_templates(
         param_defines="\n".join(offsets),
         N_MPC=n_mpc,
         casadi_prototypes="\n".join(prototypes),
+        daqp_max_a=max([q["n"] * q["na"] for q in qp_entries] + [1]),
         N_NL=n_nl,
         nl_extern=f"extern const {P}_nl_def {P}_NL[{PU}_N_NL];" if n_nl else "",
     )
     (root / "src" / f"{P}_internal.h").write_text(internal)
+    (root / "src" / f"{P}_daqp.h").write_text(
+        render("daqp.h.in", **common, warm_start=int(bool(getattr(prep, "warm_start", False))))
+    )
 
     exact = prep.estimators["exact_rotation"]
     paper = prep.estimators["paper"]
@@ -306,6 +320,9 @@ def write_templates(
             ),
         ),
         "step": render("step.c.in", **common),
+        "daqp": render(
+            "daqp.c.in", **common, qp_list=", ".join(f"&{q['entry']}_qp" for q in qp_entries) or "NULL"
+        ),
         **({"nonlinear": _render_nonlinear(prep)} if n_nl else {}),
         "tables": render(
             "tables.c.in",
