@@ -282,7 +282,12 @@ def write_templates(
     )
     (root / "src" / f"{P}_internal.h").write_text(internal)
     (root / "src" / f"{P}_daqp.h").write_text(
-        render("daqp.h.in", **common, warm_start=int(bool(getattr(prep, "warm_start", False))))
+        render(
+            "daqp.h.in",
+            **common,
+            warm_start=int(bool(getattr(prep, "warm_start", False))),
+            iter_cap=getattr(prep, "iteration_cap", None) or ctrl.solver.max_iterations,
+        )
     )
 
     exact = prep.estimators["exact_rotation"]
