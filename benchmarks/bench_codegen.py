@@ -2,7 +2,7 @@
 
 Usage: python benchmarks/bench_codegen.py [--export DIR] [--repeat 20] [--python-repeat 3]
                                           [--robot FILE] [--controller FILE | --nonlinear]
-                                          [--jobs N] [--json FILE]
+                                          [--adversarial 400] [--jobs N] [--json FILE]
 
 Both replay the same measured states: those of the shipped scenarios (``scenarios/*.yaml``) and of a
 turning run, recorded in closed loop with the Python controller on the reduced model. The C side is
@@ -11,6 +11,14 @@ replayed ``--repeat`` times); ``build/bench_alloc`` counts the heap calls inside
 side times ``Controller.step`` with ``time.perf_counter``. A step is filed under the supervisor state
 it ends in (the MPC it solved; 'fallen' solves none). Without ``--export`` the configs are exported
 into a temporary folder and built with ``-O2`` first (a few minutes).
+
+Per mode it prints the C median, p99, the largest time of any call, the worst state (the largest, over
+the states, of a state's fastest call over the repeats: its own cost, without the machine's
+preemptions), the most DAQP iterations of one step, and the heap calls per step. The worst case is
+also searched over adversarial states (``--adversarial N``): N random falling/tilting and N random
+no-tilt states of :func:`toolbox.mpc.sampling.random_state` (each after a reset), and the recorded runs
+with their CoM positions and velocities perturbed (the supervisor goes through the same states); the
+states that took the most DAQP iterations are listed.
 
 ``--nonlinear`` benchmarks ``configs/controllers/paper_nonlinear.yaml`` (``tilt.model: nonlinear``):
 the 'tilt' row is then the nonlinear tilt MPC's step (real-time iteration SQP, its cold starts and
@@ -32,6 +40,7 @@ from toolbox.control.controller import build_mpcs
 from toolbox.control.supervisor import STATES
 from toolbox.export import export_controller
 from toolbox.export.verify import (
+    Recording,
     new_controller,
     record_scenarios,
     run_make,
@@ -39,8 +48,10 @@ from toolbox.export.verify import (
     turning_scenario,
     write_state_csv,
 )
-from toolbox.model.config import load_controller, load_robot
+from toolbox.model.config import AXIS_NAMES, load_controller, load_robot
 from toolbox.model.robot import Robot
+from toolbox.mpc.sampling import random_state
+from toolbox.plants.base import PlantState
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,6 +69,35 @@ def python_times(robot, ctrl, mpcs, recordings, repeat: int) -> dict[str, list[f
     return times
 
 
+def adversarial_recordings(recordings: list, n_random: int, seed: int = 14) -> list:
+    """Candidates for the worst case: ``n_random`` random tilting states (ψ ∈ [0, 0.2] rad, ψ̇ ∈
+    [-0.5, 1.2] rad/s, any axis) and as many no-tilt states, each its own run (after a reset), and
+    every recorded run with its CoM positions (σ 3 cm) and velocities (σ 0.15 m/s) perturbed."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for mode in ("tilt", "no_tilt"):
+        for i in range(n_random):
+            st, ref = random_state(rng, mode)
+            axis = AXIS_NAMES[rng.integers(3)] if mode == "tilt" else None
+            psi = st.psi if mode == "tilt" else np.zeros(3)
+            s = PlantState(0.0, st.b, st.c, st.yaw, st.yaw_rate, axis, psi[0], psi[1], psi[2])
+            out.append(Recording(f"random_{mode}_{i}", [s], ref))
+    for rec in recordings:
+        states = []
+        for s in rec.states:
+            b, c = np.array(s.b, float), np.array(s.c, float)
+            for m in (b, c):
+                m[:, 0] += rng.normal(0, 0.03, 2)
+                m[:, 1] += rng.normal(0, 0.15, 2)
+            states.append(
+                PlantState(
+                    s.t, b, c, s.yaw, s.yaw_rate, s.tilt_axis, s.psi, s.psi_dot, s.psi_ddot, fallen=s.fallen
+                )
+            )
+        out.append(Recording(f"{rec.name}_perturbed", states, rec.references, rec.yaw_rate_reference))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--export", help="an existing export folder (built with `make bench bench-alloc`)")
@@ -70,6 +110,7 @@ def main() -> None:
     )
     ap.add_argument("--repeat", type=int, default=20, help="passes of the C loop over the states")
     ap.add_argument("--python-repeat", type=int, default=3, help="passes of the Python loop")
+    ap.add_argument("--adversarial", type=int, default=400, help="random states per kind (0: none)")
     ap.add_argument("--jobs", type=int, help="parallel compile jobs")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args()
@@ -96,9 +137,9 @@ def main() -> None:
     states_csv = folder / "build" / "bench_states.csv"
     n = write_state_csv(states_csv, recordings)
 
-    def run(exe: str, repeat: int) -> dict:
+    def run(exe: str, repeat: int, csv: Path = states_csv, *extra: str) -> dict:
         proc = subprocess.run(
-            [str(folder / "build" / exe), str(states_csv), str(repeat)],
+            [str(folder / "build" / exe), str(csv), str(repeat), *extra],
             capture_output=True,
             text=True,
             check=True,
@@ -107,6 +148,13 @@ def main() -> None:
 
     c = run("bench", args.repeat)["modes"]
     allocs = run("bench_alloc", 1)["modes"]
+    adv, top = {}, []
+    if args.adversarial > 0:
+        adv_csv, per_step = folder / "build" / "adversarial_states.csv", folder / "build" / "adversarial.csv"
+        n_adv = write_state_csv(adv_csv, adversarial_recordings(recordings, args.adversarial))
+        adv = run("bench", 3, adv_csv, "--per-step", str(per_step))["modes"]
+        rows = [ln.split(",") for ln in per_step.read_text().splitlines()[1:]]
+        top = sorted(rows, key=lambda r: -int(r[3]))[:8]
     py = python_times(robot, ctrl, mpcs, recordings, args.python_repeat)
 
     print(
@@ -115,36 +163,55 @@ def main() -> None:
         f"({len(recordings)} runs), C x{args.repeat}, Python x{args.python_repeat}"
     )
     head = (
-        f"{'mode':<9}{'steps':>7}{'C median':>10}{'C p90':>9}{'Py median':>11}{'Py p90':>9}"
-        f"{'ratio':>8}{'mallocs/step':>14}"
+        f"{'mode':<9}{'steps':>7}{'C median':>10}{'C p99':>9}{'C max':>9}{'worst':>9}{'iter':>6}"
+        f"{'Py median':>11}{'ratio':>8}{'allocs/step':>13}"
     )
-    print(head + "\n" + f"{'':<16}{'[us]':>10}{'[us]':>9}{'[us]':>11}{'[us]':>9}")
+    print(head + "\n" + f"{'':<16}{'[us]':>10}{'[us]':>9}{'[us]':>9}{'[us]':>9}{'':>6}{'[us]':>11}")
     figures = {
         "prefix": prefix,
         "horizon": ctrl.horizon,
         "tilt_model": ctrl.tilt.model,
         "states": n,
         "modes": {},
+        "adversarial": {},
     }
     for mode in STATES:
         if mode not in c or not py[mode]:
             continue
+        cm = c[mode]
         pm, p90 = float(np.median(py[mode])) * 1e6, float(np.percentile(py[mode], 90)) * 1e6
-        ratio = pm / c[mode]["median_us"]
+        ratio = pm / cm["median_us"]
         a = allocs.get(mode, {}).get("allocs_per_step", float("nan"))
         print(
-            f"{mode:<9}{c[mode]['n'] // args.repeat:>7}{c[mode]['median_us']:>10.1f}{c[mode]['p90_us']:>9.1f}"
-            f"{pm:>11.1f}{p90:>9.1f}{ratio:>7.1f}x{a:>14.1f}"
+            f"{mode:<9}{cm['n'] // args.repeat:>7}{cm['median_us']:>10.1f}{cm['p99_us']:>9.1f}"
+            f"{cm['max_us']:>9.1f}{cm['worst_state_us']:>9.1f}{cm['max_qp_iterations']:>6}"
+            f"{pm:>11.1f}{ratio:>7.1f}x{a:>13.1f}"
         )
         figures["modes"][mode] = {
-            "c_median_us": c[mode]["median_us"],
-            "c_p90_us": c[mode]["p90_us"],
+            "c_median_us": cm["median_us"],
+            "c_p90_us": cm["p90_us"],
+            "c_p99_us": cm["p99_us"],
+            "c_max_us": cm["max_us"],
+            "c_worst_state_us": cm["worst_state_us"],
+            "max_qp_iterations": cm["max_qp_iterations"],
             "python_median_us": pm,
             "python_p90_us": p90,
             "ratio_median": ratio,
             "mallocs_per_step": a,
             "frees_per_step": allocs.get(mode, {}).get("frees_per_step"),
         }
+    if adv:
+        print(f"adversarial: {n_adv} states (C x3): worst state [us] and most DAQP iterations of a step")
+        for mode, m in adv.items():
+            print(
+                f"  {mode:<9}{m['n'] // 3:>7} steps  median {m['median_us']:.1f}  p99 {m['p99_us']:.1f}  "
+                f"worst state {m['worst_state_us']:.1f}  max iterations {m['max_qp_iterations']}"
+            )
+            figures["adversarial"][mode] = m
+        print("  most iterations: " + ", ".join(f"{r[1]} {r[3]} it {r[2]} us" for r in top))
+        figures["adversarial_top"] = [
+            {"row": int(r[0]), "state": r[1], "best_us": float(r[2]), "qp_iterations": int(r[3])} for r in top
+        ]
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=2) + "\n")
     if tmp is not None:

@@ -364,6 +364,7 @@ def write_templates(
         render(
             "Makefile.in",
             P=P,
+            PU=PU,
             template_sources=" \\\n    ".join(template_sources),
             casadi_sources=" \\\n    ".join(casadi_sources),
             casadi_generated=" \\\n    ".join(f"gen/{w['gen']}.c" for w in wrappers),
