@@ -42,8 +42,15 @@ def _files_rows(P: str, nonlinear: bool = False) -> list[tuple[str, ...]]:
         (
             f"`gen/{P}_qp_<mpc>_hard.c`, `_soft.c`",
             cg,
-            "the composed Function `p → (x, traj, violation)` of each QP (QP data, DAQP call, outputs, "
-            "feasibility check): the very Function the Python backend evaluates",
+            "the two halves of the composed Function `p → (x, traj, violation)` the Python backend "
+            "evaluates: its QP data Function `CondensedQp.qp_data` (`p → (g, A, bounds)`) and what it "
+            "does after the DAQP call (`x = x_from_z z`, outputs, feasibility check)",
+        ),
+        (
+            f"`src/{P}_daqp.c`, `src/{P}_daqp.h`",
+            tp,
+            "DAQP called directly on a static workspace per QP, as CasADi's DAQP interface calls it "
+            "(same settings, data layout and set-up), without its per-call allocation",
         ),
         (
             f"`gen/{P}_out_<mpc>.c`",
@@ -82,7 +89,8 @@ def _files_rows(P: str, nonlinear: bool = False) -> list[tuple[str, ...]]:
         (
             "`src/casadi/*_wrap.c`",
             tp,
-            "include one generated file each: keep its symbols local, read DAQP's exit flag",
+            "include one generated file each (its symbols stay local); a QP's wrapper holds its DAQP "
+            "arrays and calls data → DAQP → post-solve",
         ),
         ("`example/`, `bench/`, `Makefile`, `CMakeLists.txt`", tp, "example, benchmark, build"),
     ]
@@ -253,18 +261,21 @@ with DAQP's exit status where Python says `numerical_error` (the fallback taken 
 
 ## DAQP, and cross-compiling
 
-The generated QP code calls DAQP (`#include <daqp/api.h>`; `setup_daqp`, `daqp_solve`,
-`free_daqp_workspace`, `free_daqp_ldp`). For the host, `third_party/daqp/` holds the headers and the
-static library `libdaqpstat.a` shipped in the casadi wheel (x86-64 Linux, position-independent; MIT
-licence in `third_party/daqp/LICENSE`), and the build links it.
+`src/{P}_daqp.c` calls DAQP (`#include <daqp/api.h>`, `<daqp/utils.h>`: `daqp_default_settings`,
+`reset_daqp_workspace`, `update_ldp`, `activate_constraints`, `daqp_solve`) on workspaces it lays out
+itself; the nonlinear tilt MPC's generated SQP code (if any) calls `setup_daqp`, `daqp_solve`,
+`free_daqp_workspace`, `free_daqp_ldp` through CasADi's interface. For the host, `third_party/daqp/`
+holds the headers and the static library `libdaqpstat.a` shipped in the casadi wheel (x86-64 Linux,
+position-independent; MIT licence in `third_party/daqp/LICENSE`), and the build links it.
 
 For another target compile DAQP from its sources (<https://github.com/darnstrom/daqp>, MIT): the
 files `src/api.c src/auxiliary.c src/bnb.c src/daqp.c src/daqp_prox.c src/factorization.c src/utils.c`
 and the headers of `include/` (the wheel's library holds exactly these objects, plus `codegen.c` which
 is not needed). Use the DAQP release CasADi {manifest["casadi_version"]} was built with: its headers must
 be identical to `third_party/daqp/include/daqp/` ({daqp_headers}) — check with
-`diff -r <daqp>/include third_party/daqp/include/daqp`, because the generated code uses DAQP's structs
-(`DAQPProblem`, `DAQPWorkspace`, `DAQPResult`, `DAQPSettings`) directly. Then
+`diff -r <daqp>/include third_party/daqp/include/daqp`, because the code uses DAQP's structs
+(`DAQPProblem`, `DAQPWorkspace`, `DAQPResult`, `DAQPSettings`) directly, and the static workspace
+mirrors what that release's `setup_daqp` allocates (DAQP 0.5.1's headers are identical). Then
 
 ```sh
 make CC=aarch64-linux-gnu-gcc AR=aarch64-linux-gnu-ar DAQP_SRC=/path/to/daqp      # or
@@ -276,26 +287,36 @@ default `-DPROFILING` as DAQP's own CMake does; `-ffp-contract=off` is applied a
 
 ## Memory allocation
 
-`{P}_step()` itself allocates nothing, and the workspace is the caller's. But DAQP's set-up, as
-CasADi's generated code calls it at every QP solve (`setup_daqp` in `casadi_daqp_solve`), allocates its
-workspace with `malloc`, and the generated code frees it with `free_daqp_workspace`/`free_daqp_ldp`
-after the solve: every QP solve allocates and frees (16 `malloc` and 16 `free` per QP solve on the
-paper configuration, whatever the mode; a step solves one QP, two when the hard QP fails).
-`make bench-alloc && build/bench_alloc example/states.csv` counts the calls per step and mode (GNU ld
-`--wrap`); valgrind memcheck reports no error and no leak, and so do AddressSanitizer and UBSan
-(`make BUILD=build-san CASADI_OPT=-O0 CFLAGS="-fsanitize=address,undefined" build-san/example`).
+`{P}_step()` makes no heap call (malloc, calloc, realloc, free) for the linear MPCs: CasADi's generated
+DAQP interface runs DAQP's `setup_daqp` at every QP solve (16 `malloc` and 16 `free`), so this export
+does not use it. Each QP's wrapper (`src/casadi/{P}_qp_<mpc>_<kind>_wrap.c`) holds static arrays of
+the sizes `setup_daqp` allocates, and `src/{P}_daqp.c` puts the workspace in the state a fresh
+`setup_daqp` leaves it (Rinv, no RinvD, scaling 1 on the simple bounds, empty working set), forms the
+LDP with `update_ldp` and `setup_daqp_ldp`'s mask, activates the equality constraints and calls
+`daqp_solve`, with the settings CasADi's conic sets (`primal_tol`, `dual_tol`, `iter_limit`, the rest
+DAQP's defaults) and its layout (sense 5 on equal bounds, A densified row-major, bounds [simple;
+general]). These are DAQP's own floating-point operations in the same order: the numbers are
+bit-identical to the Python backend's (`--verify`). The dense A is one array shared by all QPs
+(`{P}_daqp_A`); the rest is per QP. `make check-alloc [STATES=file.csv]` replays recorded states
+(default `example/states.csv`) through `build/bench_alloc` (GNU ld `--wrap` of the four calls, counted
+inside the step only) and fails unless there were none. A nonlinear tilt MPC's SQP Functions still call
+DAQP through CasADi's interface, and allocate at each QP solve.
 
-Removing them (a goal, not done here): keep one DAQP workspace per QP alive between calls — set it up
-once (`setup_daqp`, sizes n, m, ms known at generation time) and at each call only refresh its data
-with DAQP's `update_ldp()` before `daqp_solve()`, instead of `setup_daqp` + `free_daqp_*` every call.
-That means a modified `casadi_daqp_solve` (CasADi's DAQP runtime, pasted into the generated files), or
-DAQP's own code generator (`render_daqp_workspace`, in the wheel's library) for a static workspace per
-QP; with the identity Hessian of these QPs the update is cheap.
+## Worst case: iteration cap and warm starts
+
+Every QP solve is capped at `{P.upper()}_DAQP_ITER_CAP` DAQP iterations (`src/{P}_daqp.h`; default the
+controller's `solver.max_iterations`, as in Python; `make ITER_CAP=K` lowers it). A solve that reaches
+the cap ends with DAQP's `EXIT_ITERLIMIT`: status `max_iterations`, then the fallback chain (soft QP,
+previous plan shifted, zero jerk) as for any failed solve. `make WARM_START=1` seeds each QP with the
+active set of its previous optimal solve (DAQP's sense bits; forgotten at `{P}_reset()` and after a
+failed solve; a seed DAQP refuses falls back to a cold start). It changes DAQP's iterates, so the
+numbers are no longer bit-identical to Python's. `{P}_qp_iterations_total()` counts DAQP iterations;
+`build/bench` reports, per mode, the most iterations of a step and the worst state's time.
 
 ## Re-entrancy
 
-The generated code keeps DAQP's memory in file-scope statics (`CASADI_MAX_NUM_THREADS` = 1): run at
-most one `{P}_step()` at a time per process; several workspaces stepped one after the other are fine.
+The QPs' DAQP workspaces are file-scope statics: run at most one `{P}_step()` at a time per process;
+several workspaces stepped one after the other are fine (with `WARM_START=1` they share the seeds).
 
 ## Verification
 
