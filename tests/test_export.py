@@ -197,7 +197,7 @@ def test_short_export_matches_python_step_by_step(short_export):
     recs.append(stress_recording(recs[0], prep.robot))
     cmp = compare(lib, prep.robot, cc, prep.mpcs, recs)
     assert cmp.decisions_identical, cmp.first_mismatches
-    assert cmp.max_number_difference <= TOLERANCE
+    assert cmp.max_number_difference == 0.0  # DAQP called directly: the same bits as CasADi's interface
     assert set(cmp.states_visited) == {"no_tilt", "tilt", "landing", "fallen"}
     assert {"none", "soft", "previous_plan", "zero_jerk"} <= set(cmp.fallbacks)
     assert cmp.replay_reproduces_log == 0.0  # the Python replay is the closed loop itself
@@ -222,7 +222,7 @@ def test_check_alloc_finds_no_heap_call_in_the_step(short_export):
     )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert "0 heap calls (malloc, calloc, realloc, free) in 150 steps" in proc.stderr
-    modes = json.loads(proc.stdout.strip().splitlines()[-1])["modes"]
+    modes = json.loads(next(ln for ln in proc.stdout.splitlines() if ln.startswith("{")))["modes"]
     assert {"no_tilt", "tilt", "landing"} <= set(modes)
     assert all(m["allocs_per_step"] == 0.0 and m["frees_per_step"] == 0.0 for m in modes.values())
 

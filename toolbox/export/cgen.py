@@ -181,6 +181,7 @@ def _generate_daqp_qp(
             a_colind=", ".join(str(i) for i in sp.colind()),
             a_row=", ".join(str(i) for i in sp.row()) or "0",
             a_nnz=max(sp.nnz(), 1),
+            a_nnz_true=sp.nnz(),
         )
     )
     prototypes.append(
