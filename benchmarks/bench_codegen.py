@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import tempfile
 import time
@@ -111,6 +112,11 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=20, help="passes of the C loop over the states")
     ap.add_argument("--python-repeat", type=int, default=3, help="passes of the Python loop")
     ap.add_argument("--adversarial", type=int, default=400, help="random states per kind (0: none)")
+    ap.add_argument(
+        "--no-warm-start",
+        action="store_true",
+        help="skip the comparison with a build seeding each QP with its previous active set (WARM_START=1)",
+    )
     ap.add_argument("--jobs", type=int, help="parallel compile jobs")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args()
@@ -131,15 +137,27 @@ def main() -> None:
         prefix = result.prefix
     print(f"building {folder} (make bench bench-alloc, -O2)", flush=True)
     run_make(folder, "build/bench", "build/bench_alloc", jobs=args.jobs)
+    if not args.no_warm_start:
+        # the same objects, src/<prefix>_daqp.c alone rebuilt with WARM_START=1
+        warm_dir = folder / "build-warm"
+        if warm_dir.exists():
+            shutil.rmtree(warm_dir)
+        shutil.copytree(folder / "build", warm_dir, symlinks=True)
+        (warm_dir / "src" / f"{prefix}_daqp.o").unlink()
+        for stale in ("bench", "bench_alloc", "example", f"lib{prefix}.a", f"lib{prefix}.so"):
+            (warm_dir / stale).unlink(missing_ok=True)
+        run_make(
+            folder, "build-warm/bench", jobs=args.jobs, variables={"BUILD": "build-warm", "WARM_START": "1"}
+        )
 
     scenarios = [*shipped_scenarios(), turning_scenario(robot_cfg, ctrl)]
     recordings = record_scenarios(scenarios, robot_cfg, ctrl, mpcs)
     states_csv = folder / "build" / "bench_states.csv"
     n = write_state_csv(states_csv, recordings)
 
-    def run(exe: str, repeat: int, csv: Path = states_csv, *extra: str) -> dict:
+    def run(exe: str, repeat: int, csv: Path = states_csv, *extra: str, build: str = "build") -> dict:
         proc = subprocess.run(
-            [str(folder / "build" / exe), str(csv), str(repeat), *extra],
+            [str(folder / build / exe), str(csv), str(repeat), *extra],
             capture_output=True,
             text=True,
             check=True,
@@ -148,11 +166,21 @@ def main() -> None:
 
     c = run("bench", args.repeat)["modes"]
     allocs = run("bench_alloc", 1)["modes"]
-    adv, top = {}, []
+    stack = json.loads(
+        subprocess.run(
+            [str(folder / "build" / "bench"), str(states_csv), "--stack"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    )
+    warm = None if args.no_warm_start else run("bench", args.repeat, build="build-warm")["modes"]
+    adv, top, adv_warm = {}, [], None
     if args.adversarial > 0:
         adv_csv, per_step = folder / "build" / "adversarial_states.csv", folder / "build" / "adversarial.csv"
         n_adv = write_state_csv(adv_csv, adversarial_recordings(recordings, args.adversarial))
         adv = run("bench", 3, adv_csv, "--per-step", str(per_step))["modes"]
+        adv_warm = None if warm is None else run("bench", 3, adv_csv, build="build-warm")["modes"]
         rows = [ln.split(",") for ln in per_step.read_text().splitlines()[1:]]
         top = sorted(rows, key=lambda r: -int(r[3]))[:8]
     py = python_times(robot, ctrl, mpcs, recordings, args.python_repeat)
@@ -212,6 +240,26 @@ def main() -> None:
         figures["adversarial_top"] = [
             {"row": int(r[0]), "state": r[1], "best_us": float(r[2]), "qp_iterations": int(r[3])} for r in top
         ]
+    print(f"stack used by {prefix}_step over the recorded states: {stack['step_stack_bytes']} bytes")
+    figures["step_stack_bytes"] = stack["step_stack_bytes"]
+    if warm is not None:
+        print("warm starts (WARM_START=1) against cold, C [us] (ratio cold / warm):")
+        figures["warm_start"] = {}
+        sets = [("recorded", c, warm)] + ([("adversarial", adv, adv_warm)] if adv else [])
+        for label, cold_m, warm_m in sets:
+            for mode in ("no_tilt", "tilt", "landing"):
+                if mode not in cold_m or mode not in warm_m:
+                    continue
+                a, b = cold_m[mode], warm_m[mode]
+                cells = "  ".join(
+                    f"{q} {a[q + '_us']:.1f} / {b[q + '_us']:.1f} ({a[q + '_us'] / b[q + '_us']:.2f})"
+                    for q in ("median", "p90", "p99", "worst_state")
+                )
+                print(
+                    f"  {label:<12}{mode:<9}{cells}  iterations {a['max_qp_iterations']} / "
+                    f"{b['max_qp_iterations']}"
+                )
+                figures["warm_start"][f"{label}_{mode}"] = {"cold": a, "warm": b}
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=2) + "\n")
     if tmp is not None:
