@@ -11,6 +11,7 @@ with no warning, its example, the ≥ 1000-state comparison of ``--verify``, and
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
 import shutil
@@ -201,6 +202,40 @@ def test_short_export_matches_python_step_by_step(short_export):
     assert set(cmp.states_visited) == {"no_tilt", "tilt", "landing", "fallen"}
     assert {"none", "soft", "previous_plan", "zero_jerk"} <= set(cmp.fallbacks)
     assert cmp.replay_reproduces_log == 0.0  # the Python replay is the closed loop itself
+
+
+def _qp_iterations(lib: ExportedLibrary) -> int:
+    f = lib.lib.tbx_qp_iterations_total
+    f.restype = ctypes.c_long
+    return int(f())
+
+
+def test_warm_start_build_matches_python_within_1e_9(short_export):
+    """`make WARM_START=1`: each QP starts from its previous optimal active set; DAQP's iterates change
+    (fewer iterations), the supervisor decisions and fallbacks do not, the commands stay within 1e-9."""
+    out, prep, lib, _ = short_export
+    rc, cc = prep.robot_config, prep.controller_config
+    recs = record_scenarios([example_scenario(rc, cc), turning_scenario(rc, cc)], rc, cc, prep.mpcs)
+    recs.append(stress_recording(recs[0], prep.robot))
+    warm_dir = out / "build-warm"
+    shutil.rmtree(warm_dir, ignore_errors=True)
+    shutil.copytree(out / "build", warm_dir)
+    for stale in ("src/tbx_daqp.o", "libtbx.a", "libtbx.so"):
+        (warm_dir / stale).unlink(missing_ok=True)
+    run_make(
+        out, "build-warm/libtbx.so", variables={"BUILD": "build-warm", "WARM_START": "1", "CASADI_OPT": "-O0"}
+    )
+    warm = ExportedLibrary(warm_dir / "libtbx.so", "tbx")
+    i0 = _qp_iterations(lib)
+    cold_cmp = compare(lib, prep.robot, cc, prep.mpcs, recs)
+    i1, w0 = _qp_iterations(lib), _qp_iterations(warm)
+    warm_cmp = compare(warm, prep.robot, cc, prep.mpcs, recs)
+    cold_iterations, warm_iterations = i1 - i0, _qp_iterations(warm) - w0
+    assert cold_cmp.max_number_difference == 0.0
+    assert warm_cmp.decisions_identical, warm_cmp.first_mismatches
+    assert warm_cmp.fallbacks == cold_cmp.fallbacks
+    assert warm_cmp.max_number_difference <= 1e-9
+    assert 0 < warm_iterations < cold_iterations
 
 
 def test_example_program_reads_and_writes_csv(short_export, tmp_path):
