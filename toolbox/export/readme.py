@@ -300,7 +300,7 @@ bit-identical to the Python backend's (`--verify`). The dense A is one array sha
 (`{P}_daqp_A`); the rest is per QP. `make check-alloc [STATES=file.csv]` replays recorded states
 (default `example/states.csv`) through `build/bench_alloc` (GNU ld `--wrap` of the four calls, counted
 inside the step only) and fails unless there were none. A nonlinear tilt MPC's SQP Functions still call
-DAQP through CasADi's interface, and allocate at each QP solve.
+DAQP through CasADi's interface, and allocate at each QP solve (`make check-alloc` fails for them).
 
 ## Worst case: iteration cap and warm starts
 
