@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
 
 import pytest
 import yaml
@@ -84,6 +85,21 @@ def test_nonlinear_export_layout(short_nonlinear_export):
     assert "tilt_nonlinear_front_sqp_iteration" in gen and "daqp_solve" in gen
     assert "The nonlinear tilt MPC" in (out / "README.md").read_text()
     assert all(isinstance(prep.mpcs[("tilt", a)], NonlinearTiltMpc) for a in ("front", "left", "right"))
+
+
+@pytest.mark.slow
+@needs_cc
+def test_check_alloc_counts_the_heap_calls_of_the_nonlinear_tilt_mpc(short_nonlinear_export):
+    """The nonlinear tilt MPC's generated SQP still calls DAQP through CasADi's interface (setup_daqp
+    allocates): `make check-alloc` counts those heap calls and fails, the linear modes make none."""
+    out, _, _, _ = short_nonlinear_export
+    proc = subprocess.run(
+        ["make", "-C", str(out), "check-alloc"], capture_output=True, text=True, check=False
+    )
+    assert proc.returncode != 0 and "heap calls" in proc.stderr
+    modes = json.loads(next(ln for ln in proc.stdout.splitlines() if ln.startswith("{")))["modes"]
+    assert modes["tilt"]["allocs_per_step"] > 0 and modes["tilt"]["frees_per_step"] > 0
+    assert modes["no_tilt"]["allocs_per_step"] == 0.0 and modes["landing"]["allocs_per_step"] == 0.0
 
 
 @pytest.mark.slow
