@@ -28,11 +28,13 @@ from toolbox.export.verify import (
     compare,
     example_scenario,
     record_scenarios,
+    run_example,
     run_make,
     stress_recording,
     tilt_stress_recording,
     turning_scenario,
     verify_export,
+    write_state_csv,
 )
 from toolbox.mpc.tilt_nonlinear import NonlinearTiltMpc
 
@@ -85,6 +87,33 @@ def test_nonlinear_export_layout(short_nonlinear_export):
     assert "tilt_nonlinear_front_sqp_iteration" in gen and "daqp_solve" in gen
     assert "The nonlinear tilt MPC" in (out / "README.md").read_text()
     assert all(isinstance(prep.mpcs[("tilt", a)], NonlinearTiltMpc) for a in ("front", "left", "right"))
+
+
+@pytest.mark.slow
+@needs_cc
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+def test_nonlinear_export_is_clean_under_valgrind_and_asan(short_nonlinear_export, tmp_path):
+    """The example program on the medium push and its tilt-stressed copy (warm and cold SQP starts,
+    every fallback): valgrind memcheck finds no error and no leak; built with AddressSanitizer and
+    UBSan (-O0 generated code, no recovery) it runs clean too."""
+    out, prep, _, _ = short_nonlinear_export
+    rc, ctrl = prep.robot_config, prep.controller_config
+    recs = record_scenarios([example_scenario(rc, ctrl)], rc, ctrl, prep.mpcs)
+    tilted = tilt_stress_recording(recs[0], prep.robot, ctrl, prep.mpcs)
+    assert tilted is not None
+    states = tmp_path / "states.csv"
+    write_state_csv(states, [*recs, tilted])
+    vg = run_example(out, states, tmp_path / "valgrind.csv", None, TOLERANCE, valgrind=True)
+    assert vg.returncode == 0 and "ERROR SUMMARY: 0 errors" in vg.stderr, vg.stderr[-3000:]
+    sanitize = "-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
+    run_make(
+        out,
+        "build-asan/example",
+        variables={"BUILD": "build-asan", "OPT": "-O1", "CASADI_OPT": "-O0", "CFLAGS": sanitize},
+    )
+    asan = run_example(out, states, tmp_path / "asan.csv", None, TOLERANCE, build="build-asan")
+    assert asan.returncode == 0, asan.stderr[-3000:]
+    assert (tmp_path / "asan.csv").read_text() == (tmp_path / "valgrind.csv").read_text()
 
 
 @pytest.mark.slow
