@@ -92,26 +92,38 @@ def test_nonlinear_export_layout(short_nonlinear_export):
 @pytest.mark.slow
 @needs_cc
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
-def test_nonlinear_export_is_clean_under_valgrind_and_asan(short_nonlinear_export, tmp_path):
-    """The example program on the medium push and its tilt-stressed copy (warm and cold SQP starts,
-    every fallback): valgrind memcheck finds no error and no leak; built with AddressSanitizer and
-    UBSan (-O0 generated code, no recovery) it runs clean too."""
+def test_nonlinear_export_under_valgrind_and_asan(short_nonlinear_export, tmp_path):
+    """The example program on the medium push and on its tilt-stressed copy (warm and cold SQP starts,
+    every fallback). valgrind memcheck: no leak; the only error is DAQP's own (libdaqpstat.a of the
+    casadi wheel, through CasADi's interface in the SQP): update_LDL_remove reads 8 bytes past the
+    block allocate_daqp_workspace allocated, on the stressed states only (the linear QPs' static
+    workspaces are padded by one element for it). AddressSanitizer and UBSan (our code instrumented,
+    -O0 generated code, no recovery): clean, same commands."""
     out, prep, _, _ = short_nonlinear_export
     rc, ctrl = prep.robot_config, prep.controller_config
     recs = record_scenarios([example_scenario(rc, ctrl)], rc, ctrl, prep.mpcs)
     tilted = tilt_stress_recording(recs[0], prep.robot, ctrl, prep.mpcs)
     assert tilted is not None
-    states = tmp_path / "states.csv"
-    write_state_csv(states, [*recs, tilted])
-    vg = run_example(out, states, tmp_path / "valgrind.csv", None, TOLERANCE, valgrind=True)
+    plain, stressed = tmp_path / "plain.csv", tmp_path / "stressed.csv"
+    write_state_csv(plain, recs)
+    write_state_csv(stressed, [*recs, tilted])
+    vg = run_example(out, plain, tmp_path / "plain_out.csv", None, TOLERANCE, valgrind=True)
     assert vg.returncode == 0 and "ERROR SUMMARY: 0 errors" in vg.stderr, vg.stderr[-3000:]
+    vg = run_example(out, stressed, tmp_path / "valgrind.csv", None, TOLERANCE, valgrind=True)
+    assert "All heap blocks were freed -- no leaks are possible" in vg.stderr
+    assert "from 1 contexts" in vg.stderr and vg.stderr.count("Invalid read of size 8") == 1, vg.stderr[
+        -3000:
+    ]
+    context = vg.stderr[vg.stderr.index("Invalid read of size 8") :]
+    assert "at 0x" in context and "update_LDL_remove" in context.splitlines()[1]
+    assert "alloc'd" in context and "allocate_daqp_workspace" in context.split("alloc'd", 1)[1][:400]
     sanitize = "-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
     run_make(
         out,
         "build-asan/example",
         variables={"BUILD": "build-asan", "OPT": "-O1", "CASADI_OPT": "-O0", "CFLAGS": sanitize},
     )
-    asan = run_example(out, states, tmp_path / "asan.csv", None, TOLERANCE, build="build-asan")
+    asan = run_example(out, stressed, tmp_path / "asan.csv", None, TOLERANCE, build="build-asan")
     assert asan.returncode == 0, asan.stderr[-3000:]
     assert (tmp_path / "asan.csv").read_text() == (tmp_path / "valgrind.csv").read_text()
 
