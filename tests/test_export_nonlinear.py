@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
 
 import pytest
 import yaml
@@ -27,11 +28,13 @@ from toolbox.export.verify import (
     compare,
     example_scenario,
     record_scenarios,
+    run_example,
     run_make,
     stress_recording,
     tilt_stress_recording,
     turning_scenario,
     verify_export,
+    write_state_csv,
 )
 from toolbox.mpc.tilt_nonlinear import NonlinearTiltMpc
 
@@ -84,6 +87,60 @@ def test_nonlinear_export_layout(short_nonlinear_export):
     assert "tilt_nonlinear_front_sqp_iteration" in gen and "daqp_solve" in gen
     assert "The nonlinear tilt MPC" in (out / "README.md").read_text()
     assert all(isinstance(prep.mpcs[("tilt", a)], NonlinearTiltMpc) for a in ("front", "left", "right"))
+
+
+@pytest.mark.slow
+@needs_cc
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+def test_nonlinear_export_under_valgrind_and_asan(short_nonlinear_export, tmp_path):
+    """The example program on the medium push and on its tilt-stressed copy (warm and cold SQP starts,
+    every fallback). valgrind memcheck: no leak; the only error is DAQP's own (libdaqpstat.a of the
+    casadi wheel, through CasADi's interface in the SQP): update_LDL_remove reads 8 bytes past the
+    block allocate_daqp_workspace allocated, on the stressed states only (the linear QPs' static
+    workspaces are padded by one element for it). AddressSanitizer and UBSan (our code instrumented,
+    -O0 generated code, no recovery): clean, same commands."""
+    out, prep, _, _ = short_nonlinear_export
+    rc, ctrl = prep.robot_config, prep.controller_config
+    recs = record_scenarios([example_scenario(rc, ctrl)], rc, ctrl, prep.mpcs)
+    tilted = tilt_stress_recording(recs[0], prep.robot, ctrl, prep.mpcs)
+    assert tilted is not None
+    plain, stressed = tmp_path / "plain.csv", tmp_path / "stressed.csv"
+    write_state_csv(plain, recs)
+    write_state_csv(stressed, [*recs, tilted])
+    vg = run_example(out, plain, tmp_path / "plain_out.csv", None, TOLERANCE, valgrind=True)
+    assert vg.returncode == 0 and "ERROR SUMMARY: 0 errors" in vg.stderr, vg.stderr[-3000:]
+    vg = run_example(out, stressed, tmp_path / "valgrind.csv", None, TOLERANCE, valgrind=True)
+    assert "All heap blocks were freed -- no leaks are possible" in vg.stderr
+    assert "from 1 contexts" in vg.stderr and vg.stderr.count("Invalid read of size 8") == 1, vg.stderr[
+        -3000:
+    ]
+    context = vg.stderr[vg.stderr.index("Invalid read of size 8") :]
+    assert "at 0x" in context and "update_LDL_remove" in context.splitlines()[1]
+    assert "alloc'd" in context and "allocate_daqp_workspace" in context.split("alloc'd", 1)[1][:400]
+    sanitize = "-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
+    run_make(
+        out,
+        "build-asan/example",
+        variables={"BUILD": "build-asan", "OPT": "-O1", "CASADI_OPT": "-O0", "CFLAGS": sanitize},
+    )
+    asan = run_example(out, stressed, tmp_path / "asan.csv", None, TOLERANCE, build="build-asan")
+    assert asan.returncode == 0, asan.stderr[-3000:]
+    assert (tmp_path / "asan.csv").read_text() == (tmp_path / "valgrind.csv").read_text()
+
+
+@pytest.mark.slow
+@needs_cc
+def test_check_alloc_counts_the_heap_calls_of_the_nonlinear_tilt_mpc(short_nonlinear_export):
+    """The nonlinear tilt MPC's generated SQP still calls DAQP through CasADi's interface (setup_daqp
+    allocates): `make check-alloc` counts those heap calls and fails, the linear modes make none."""
+    out, _, _, _ = short_nonlinear_export
+    proc = subprocess.run(
+        ["make", "-C", str(out), "check-alloc"], capture_output=True, text=True, check=False
+    )
+    assert proc.returncode != 0 and "heap calls" in proc.stderr
+    modes = json.loads(next(ln for ln in proc.stdout.splitlines() if ln.startswith("{")))["modes"]
+    assert modes["tilt"]["allocs_per_step"] > 0 and modes["tilt"]["frees_per_step"] > 0
+    assert modes["no_tilt"]["allocs_per_step"] == 0.0 and modes["landing"]["allocs_per_step"] == 0.0
 
 
 @pytest.mark.slow
