@@ -18,6 +18,7 @@ Notation (SI units):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -309,11 +310,37 @@ def tilt_dynamics_exact(P: TwoMassParameters, d: float, q, q_dot, q_dd_actuated,
         ``(psi_dd, cop_xy, normal_force)``: ψ̈ (rad/s²), the CoP on the axis (world x, y, m), and the
         vertical contact force (N; the model is valid while it is positive).
     """
+    return tilt_dynamics_of_points(
+        P, d, lambda qs: tilt_body_points(P, d, qs), q, q_dot, q_dd_actuated, force, force_height_moment
+    )
+
+
+def tilt_dynamics_of_points(
+    P: TwoMassParameters,
+    d: float,
+    body_points: Callable,
+    q,
+    q_dot,
+    q_dd_actuated,
+    force,
+    force_height_moment,
+    *,
+    angular_momentum_rate: Callable | None = None,
+    name: str = "tilt_dynamics_exact",
+):
+    """The construction of :func:`tilt_dynamics_exact` for any placement of the bodies while tilting.
+
+    ``body_points(q)`` gives ``(b, c, line_foot, line_direction)`` for symbolic coordinates ``q`` (as
+    :func:`tilt_body_points`); the CoP lies on the ground line through ``b̄ + d n`` along the axis
+    direction t; ``angular_momentum_rate(psi_dd, t)`` gives L̇ of (1) (None: point masses, L̇ = 0). The
+    rigid-body model (:mod:`toolbox.model.rigid_tilt`) passes its axle-line points and its inertias.
+    Arguments and returns as :func:`tilt_dynamics_exact`; ``name`` names the CasADi Function.
+    """
     qs, qds = ca.SX.sym("q", 6), ca.SX.sym("qd", 6)
     qdda, psi_dd, s = ca.SX.sym("qdda", 5), ca.SX.sym("psi_dd"), ca.SX.sym("s")
     F, G = ca.SX.sym("F", 3), ca.SX.sym("G", 3)
     qdd = ca.vertcat(qdda, psi_dd)
-    b, c, foot, direction = tilt_body_points(P, d, qs)
+    b, c, foot, direction = body_points(qs)
 
     def acceleration(point):
         J = ca.jacobian(point, qs)
@@ -323,9 +350,10 @@ def tilt_dynamics_exact(P: TwoMassParameters, d: float, q, q_dot, q_dd_actuated,
     theta = qs[4]
     n3 = ca.vertcat(ca.cos(theta), ca.sin(theta), 0)
     t3 = ca.vertcat(-ca.sin(theta), ca.cos(theta), 0)
-    pivot = ca.vertcat(qs[0], qs[1], 0) + d * n3
+    pivot = ca.vertcat(qs[0], qs[1], 0) + d * n3  # on the ground
     p = pivot + s * t3
-    r = cop_moment_residual_with_push(P, p, b, c, b_dd, c_dd, ca.DM.zeros(3), foot, direction, F, G)
+    L_dot = ca.DM.zeros(3) if angular_momentum_rate is None else angular_momentum_rate(psi_dd, t3)
+    r = cop_moment_residual_with_push(P, p, b, c, b_dd, c_dd, L_dot, foot, direction, F, G)
     # independent of s (the moment about a line is the same from any point of it): evaluate at s = 0
     r_axis = ca.substitute(ca.dot(t3, r), s, 0)
     k_axis = ca.jacobian(r_axis, psi_dd)
@@ -336,7 +364,7 @@ def tilt_dynamics_exact(P: TwoMassParameters, d: float, q, q_dot, q_dd_actuated,
     gv = ca.vertcat(0, 0, P.g)
     contact = P.m_b * (b_dd + gv) + P.m_c * (c_dd + gv) - F
     normal_force = ca.substitute(contact[2], psi_dd, psi_dd_sol)
-    f = ca.Function("tilt_dynamics_exact", [qs, qds, qdda, F, G], [psi_dd_sol, cop, normal_force])
+    f = ca.Function(name, [qs, qds, qdda, F, G], [psi_dd_sol, cop, normal_force])
     return f(q, q_dot, q_dd_actuated, force, force_height_moment)
 
 
@@ -368,11 +396,20 @@ def tilt_dynamics_along_direction(
     Returns:
         ``(psi_dd, normal_force)``: ψ̈ (rad/s²) and the vertical contact force (N, valid while > 0).
     """
-    zero = 0.0 * psi
-    q = ca.vertcat(b_bar, zero, offset, zero, zero, psi)
-    q_dot = ca.vertcat(b_bar_dot, zero, offset_dot, zero, zero, psi_dot)
-    q_dd_actuated = ca.vertcat(b_bar_dd, zero, offset_dd, zero, zero)
+    q, q_dot, q_dd_actuated = along_direction_coordinates(
+        b_bar, b_bar_dot, b_bar_dd, offset, offset_dot, offset_dd, psi, psi_dot
+    )
     psi_dd, _, normal_force = tilt_dynamics_exact(
         P, d, q, q_dot, q_dd_actuated, ca.DM.zeros(3), ca.DM.zeros(3)
     )
     return psi_dd, normal_force
+
+
+def along_direction_coordinates(b_bar, b_bar_dot, b_bar_dd, offset, offset_dot, offset_dd, psi, psi_dot):
+    """``(q, q̇, q̈_actuated)`` of :data:`TILT_COORDINATES` for a motion along the tilt direction only
+    (frame of the axis, θ = 0, nothing moving along the axis, constant heading)."""
+    zero = 0.0 * psi
+    q = ca.vertcat(b_bar, zero, offset, zero, zero, psi)
+    q_dot = ca.vertcat(b_bar_dot, zero, offset_dot, zero, zero, psi_dot)
+    q_dd_actuated = ca.vertcat(b_bar_dd, zero, offset_dd, zero, zero)
+    return q, q_dot, q_dd_actuated

@@ -50,7 +50,8 @@ import numpy as np
 from toolbox.exceptions import ConfigError
 from toolbox.model.equations import (
     TwoMassParameters,
-    cop_moment_residual_with_push,
+    along_direction_coordinates,
+    tilt_dynamics_of_points,
     tilt_rotation,
 )
 from toolbox.model.kinematics import (
@@ -220,10 +221,9 @@ def rigid_tilt_dynamics_along_direction(
     Returns:
         ``(psi_dd, normal_force)``: ψ̈ (rad/s²) and the vertical contact force (N, valid while > 0).
     """
-    zero = 0.0 * psi
-    q = ca.vertcat(b_bar, zero, offset, zero, zero, psi)
-    q_dot = ca.vertcat(b_bar_dot, zero, offset_dot, zero, zero, psi_dot)
-    q_dd_actuated = ca.vertcat(b_bar_dd, zero, offset_dd, zero, zero)
+    q, q_dot, q_dd_actuated = along_direction_coordinates(
+        b_bar, b_bar_dot, b_bar_dd, offset, offset_dot, offset_dd, psi, psi_dot
+    )
     psi_dd, _, normal_force = rigid_tilt_dynamics_exact(
         P, d, R, q, q_dot, q_dd_actuated, ca.DM.zeros(3), ca.DM.zeros(3)
     )
@@ -292,31 +292,16 @@ def rigid_tilt_dynamics_exact(
         ``(psi_dd, cop_xy, normal_force)``: ψ̈ (rad/s²), the CoP on the contact line (world x, y, m)
         and the vertical contact force (N; valid while positive).
     """
-    qs, qds = ca.SX.sym("q", 6), ca.SX.sym("qd", 6)
-    qdda, psi_dd, s = ca.SX.sym("qdda", 5), ca.SX.sym("psi_dd"), ca.SX.sym("s")
-    F, G = ca.SX.sym("F", 3), ca.SX.sym("G", 3)
-    qdd = ca.vertcat(qdda, psi_dd)
-    b, c, foot, direction = rigid_tilt_body_points(P, d, R, qs)
-
-    def acceleration(point):
-        J = ca.jacobian(point, qs)
-        return ca.mtimes(J, qdd) + ca.mtimes(ca.jacobian(ca.mtimes(J, qds), qs), qds)
-
-    b_dd, c_dd = acceleration(b), acceleration(c)
-    theta = qs[4]
-    n3 = ca.vertcat(ca.cos(theta), ca.sin(theta), 0)
-    t3 = ca.vertcat(-ca.sin(theta), ca.cos(theta), 0)
-    contact_line = ca.vertcat(qs[0], qs[1], 0) + d * n3  # on the ground, below the axle line
-    p = contact_line + s * t3
-    L_dot = (R.inertia_base + R.inertia_upper) * psi_dd * t3
-    r = cop_moment_residual_with_push(P, p, b, c, b_dd, c_dd, L_dot, foot, direction, F, G)
-    r_axis = ca.substitute(ca.dot(t3, r), s, 0)  # the moment about a line: the same from any point of it
-    psi_dd_sol = -ca.substitute(r_axis, psi_dd, 0) / ca.jacobian(r_axis, psi_dd)
-    r_normal = ca.substitute(ca.dot(n3, r), psi_dd, psi_dd_sol)
-    s_sol = -ca.substitute(r_normal, s, 0) / ca.jacobian(r_normal, s)
-    cop = ca.substitute(p[:2], s, s_sol)
-    gv = ca.vertcat(0, 0, P.g)
-    contact = P.m_b * (b_dd + gv) + P.m_c * (c_dd + gv) - F
-    normal_force = ca.substitute(contact[2], psi_dd, psi_dd_sol)
-    f = ca.Function("rigid_tilt_dynamics_exact", [qs, qds, qdda, F, G], [psi_dd_sol, cop, normal_force])
-    return f(q, q_dot, q_dd_actuated, force, force_height_moment)
+    inertia = R.inertia_base + R.inertia_upper
+    return tilt_dynamics_of_points(
+        P,
+        d,
+        lambda qs: rigid_tilt_body_points(P, d, R, qs),
+        q,
+        q_dot,
+        q_dd_actuated,
+        force,
+        force_height_moment,
+        angular_momentum_rate=lambda psi_dd, t: inertia * psi_dd * t,
+        name="rigid_tilt_dynamics_exact",
+    )
