@@ -388,6 +388,8 @@ CLI_CASES = [
     ("missing-argument", ["compare"], "compare: the following arguments are required: scenario"),
     ("workers-single-run", ["run", "$SCENARIO", "--workers", "2"], "--workers applies to a campaign"),
     ("dask-single-run", ["run", "$SCENARIO", "--dask", "tcp://127.0.0.1:1"], "--dask applies to a campaign"),
+    ("scenario-a-folder", ["run", "$TMP"], "is a folder, not a config file"),
+    ("state-file-a-folder", [*PLAN, "--state", "@$TMP"], "is a folder, not a JSON file"),
     (
         "viability-out-a-file",
         [

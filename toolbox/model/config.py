@@ -661,6 +661,8 @@ def read_yaml(path: str | Path, what: str = "config file") -> dict[str, Any]:
     UTF-8 text, is not YAML, repeats a key in one mapping, or is not a mapping (``what`` names the
     file in the message)."""
     p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{p}: is a folder, not a {what}")
     if not p.is_file():
         raise ConfigError(f"{p}: {what} not found")
     try:
