@@ -60,6 +60,33 @@ def test_push_dynamics_is_the_rigid_pendulum_at_rest_and_the_viability_model_wit
         np.testing.assert_allclose(float(f(x, u, 0.0, 0.0)[1]), float(ref(x, u)[1]), rtol=1e-10)
 
 
+def test_rigid_push_dynamics_at_rest_on_the_edge_is_the_axle_pendulum(robot):
+    """Rigid body ('rigid': pivot at the axle line at height r above the edge, inertias I_b, I_c), at rest
+    at ψ = 0 with the push F at height h: the moment balance about the ground contact line, the points
+    turning about the axle (acceleration ψ̈ (z − r, d) of a CoM at height z, d behind the edge), gives
+    ψ̈ = (F h − m g d) / (Σ m_i (z_i (z_i − r) + d²) + I_b + I_c); r = 0 and no inertia give the
+    two-mass model's push dynamics."""
+    from toolbox.model.rigid_tilt import RigidBodyParameters, rigid_body_parameters
+
+    P, d = robot.params, robot.axis("front").d
+    R = rigid_body_parameters(robot, "front")
+    f = push_dynamics(P, d, R)
+    r = R.pivot_height
+    denom = sum(m * (z * (z - r) + d**2) for m, z in ((P.m_b, P.l), (P.m_c, P.h)))
+    denom += R.inertia_base + R.inertia_upper
+    for F in (0.0, 150.0, 450.0):
+        psi_dd = float(f(np.zeros(8), [0, 0], F, HEIGHT * F)[0][1])
+        assert psi_dd == pytest.approx((F * HEIGHT - P.total_mass * P.g * d) / denom, rel=1e-9)
+    flat = push_dynamics(P, d, RigidBodyParameters(0.0, 0.0, 0.0))
+    ref = push_dynamics(P, d)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        x = rng.uniform([0, -2, -1, -2, -4, -0.1, -1, -3], [0.6, 2, 1, 2, 4, 0.1, 1, 3])
+        u, F = rng.uniform(-50, 50, 2), float(rng.uniform(0, 300))
+        for a, b in zip(flat(x, u, F, HEIGHT * F), ref(x, u, F, HEIGHT * F), strict=True):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-9)
+
+
 def test_three_wheel_cop_is_the_zmp_with_the_push_moment(robot):
     """On three wheels, the CoP along x relative to the base centre is the ZMP of the two point masses at
     their bar heights, shifted forward by h F / (m g) for a push F at height h (moment balance)."""
@@ -151,13 +178,13 @@ def test_cell_push_limit_solves_once_per_push_shape(tmp_path, robot, monkeypatch
 # -- the optimal control problem -----------------------------------------------------------------
 
 
-def _plant_recovers(robot: Robot, force: float, duration: float, limit: float) -> bool:
-    """The reduced plant with the actuators holding still (zero commands) and the push from behind:
-    not fallen, back on three wheels after 6 s, every touchdown at ψ̇ ≥ −limit."""
+def _plant_recovers(robot: Robot, force: float, duration: float, limit: float, model: str = "ideal") -> bool:
+    """The reduced plant (``model``) with the actuators holding still (zero commands) and the push from
+    behind: not fallen, back on three wheels after 6 s, every touchdown at ψ̇ ≥ −limit."""
     from toolbox.plants.base import Command, Push
-    from toolbox.plants.reduced import ReducedPlant
+    from toolbox.plants.reduced import ReducedPlant, ReducedPlantConfig
 
-    plant = ReducedPlant(robot)
+    plant = ReducedPlant(robot, ReducedPlantConfig(model=model))
     plant.reset()
     push = Push(force=(force, 0.0, 0.0), height=HEIGHT, start=0.0, duration=duration)
     state = plant.truth()
@@ -187,6 +214,25 @@ def test_passive_push_limit_matches_the_bisection_of_the_unactuated_plant(robot)
         lo, hi = (mid, hi) if _plant_recovers(robot, mid, duration, limit) else (lo, mid)
     assert res.force_max == pytest.approx(0.5 * (lo + hi), rel=0.01)
     assert res.touchdown_rate == pytest.approx(-limit, abs=1e-3)  # the touchdown bound is what binds
+
+
+@pytest.mark.slow
+def test_passive_rigid_push_limit_matches_the_bisection_of_the_unactuated_rigid_plant(robot):
+    """The same with ``model='rigid'`` (axle pivot, the link table's inertias) against the reduced plant's
+    own rigid model (``plant: {reduced: {model: rigid}}``). (Measured: 57.8 N against 58.1 N for the
+    two-mass model: for this passive push the axle pivot's longer lever and the inertias nearly cancel.)"""
+    limit = 0.5
+    passive = ViabilityLimits(0.0, 0.0, None, (0.0, 0.0), limit, upper_body_jerk=0.0)
+    duration = 0.1
+    res = push_limit(robot, "front", passive, duration, HEIGHT, model="rigid", **FAST)
+    assert res.ok and res.model == "rigid" and res.certification_residual < 1e-3
+    lo, hi = 10.0, 1000.0
+    ok = _plant_recovers
+    assert ok(robot, lo, duration, limit, "rigid") and not ok(robot, hi, duration, limit, "rigid")
+    while hi - lo > 0.002 * lo:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(robot, mid, duration, limit, "rigid") else (lo, mid)
+    assert res.force_max == pytest.approx(0.5 * (lo + hi), rel=0.01)
 
 
 @pytest.fixture(scope="module")

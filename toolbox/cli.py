@@ -34,6 +34,8 @@ def _load_state_arg(text: str):
 
     if text.startswith("@"):
         path = Path(text[1:])
+        if path.is_dir():
+            raise StateError(f"--state file {path} is a folder, not a JSON file")
         if not path.is_file():
             raise StateError(f"--state file {path} not found")
         try:
@@ -463,8 +465,10 @@ def _cmd_push_limit(args: argparse.Namespace, robot, limits) -> int:
         raise ToolboxError("give both --push-duration S and --push-height M for the push limit")
     if args.psi is not None or args.psi_grid is not None or args.out is not None:
         raise ToolboxError("--psi, --psi-grid and --out do not apply to the push limit (it starts at rest)")
-    if args.model != "exact":
-        raise ToolboxError("--model must be exact for the push limit (relation (7) has no push term)")
+    if args.model not in ("exact", "rigid"):
+        raise ToolboxError(
+            "--model must be exact or rigid for the push limit (relation (7) has no push term)"
+        )
     axis, gain = args.axis, 1.0
     if args.push_direction is not None:
         if args.push_direction not in DIRECTIONS:
@@ -487,6 +491,7 @@ def _cmd_push_limit(args: argparse.Namespace, robot, limits) -> int:
         gain=gain,
         base_velocity=args.base_velocity,
         intervals=args.intervals,
+        model=args.model,
     )
     wall = time.perf_counter() - clock
     out = res.to_dict()
@@ -495,17 +500,25 @@ def _cmd_push_limit(args: argparse.Namespace, robot, limits) -> int:
     plant = None
     if args.certify_plant and res.ok:
         from toolbox.experiments.viability_check import certify_push_on_plant
+        from toolbox.plants.reduced import ReducedPlantConfig
 
+        # the reduced plant with the limit's mechanics ('rigid': the plant's model 'rigid')
+        plant_config = ReducedPlantConfig(model="rigid" if args.model == "rigid" else "ideal")
         parts = []
         az = None if args.push_direction is None else math.radians(DIRECTIONS[args.push_direction])
         for scale in (0.98, 1.0, 1.02):
-            c = certify_push_on_plant(robot, res, limits, azimuth=az, force=res.force_max * scale)
+            c = certify_push_on_plant(
+                robot, res, limits, azimuth=az, force=res.force_max * scale, config=plant_config
+            )
             parts.append(
                 f"{scale:g} x: {'recovered' if c.recovered else 'NOT recovered'} "
                 f"(touchdown {c.touchdown_rate:.3f} rad/s, psi max {c.psi_max:.3f} rad, "
                 f"psi residual {c.psi_residual:.2e} rad)"
             )
-        plant = "reduced plant, the optimum's motion replayed open loop with the push: " + "; ".join(parts)
+        plant = (
+            f"reduced plant (model {plant_config.model}), the optimum's motion replayed open loop with the "
+            "push: " + "; ".join(parts)
+        )
     if args.json:
         if plant is not None:
             out["plant_certification"] = plant
@@ -515,8 +528,8 @@ def _cmd_push_limit(args: argparse.Namespace, robot, limits) -> int:
     e = res.push_end
     print(
         f"axis {axis}, push {args.push_duration:g} s {res.profile} at {args.push_height:g} m "
-        f"(gain n.u {gain:.3f}), base velocity {args.base_velocity:g} m/s: largest survivable push "
-        f"F_lim {res.force_max:.1f} N (status {res.status})"
+        f"(gain n.u {gain:.3f}), base velocity {args.base_velocity:g} m/s, model {res.model}: largest "
+        f"survivable push F_lim {res.force_max:.1f} N (status {res.status})"
     )
     print(
         f"  push end (optimal control): psi {e['psi']:.4f} rad, psi_dot {e['psi_dot']:.4f} rad/s, "
@@ -777,7 +790,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["exact", "linear", "rigid"],
         default="exact",
         help="tilt model (default exact; rigid: pivot at the wheel axle, the bodies' inertias from "
-        "configs/robots/pepper_links.yaml)",
+        "configs/robots/pepper_links.yaml; the push limit takes exact or rigid)",
     )
     p.add_argument("--intervals", type=int, default=150, help="shooting intervals N (default 150)")
     p.add_argument(

@@ -57,6 +57,7 @@ import numpy as np
 from toolbox.exceptions import ConfigError
 from toolbox.model.config import AXIS_NAMES
 from toolbox.model.equations import TwoMassParameters, cop_general_with_push, tilt_dynamics_exact
+from toolbox.model.rigid_tilt import RigidBodyParameters, rigid_body_parameters, rigid_tilt_dynamics_exact
 from toolbox.model.robot import Robot
 from toolbox.viability.limits import ViabilityLimits
 from toolbox.viability.ocp import (
@@ -82,6 +83,11 @@ F_SCALE = 100.0
 
 PHASES: tuple[str, ...] = ("ground", "pushed", "recovery")
 
+MODELS: tuple[str, ...] = ("exact", "rigid")
+"""Tilt models of the push limit: 'exact' (the two-mass rotation (3) about the ground edge) or 'rigid'
+(about the wheel axle line, with the bodies' rotational inertias: :mod:`toolbox.model.rigid_tilt`, the
+PyBullet body's tilt). The linear relation (7) has no push term."""
+
 
 # --------------------------------------------------------------------------------------------------
 # Dynamics of the phases (CasADi Functions, cached)
@@ -97,14 +103,16 @@ def _profile(profile: str, t, duration):
 
 
 @lru_cache(maxsize=16)
-def push_dynamics(P: TwoMassParameters, d: float) -> ca.Function:
+def push_dynamics(P: TwoMassParameters, d: float, rigid: RigidBodyParameters | None = None) -> ca.Function:
     """``f(x, u, f_x, g_x) -> (ẋ_tilted, normal_force, ẋ_ground, cop_x)`` with a push.
 
     ``f_x`` (N): the push force along the tilt direction; ``g_x`` (N·m): its height moment (height × f_x).
-    Tilted: ψ̈ of :func:`~toolbox.model.equations.tilt_dynamics_exact` (motion along x only, θ = 0), the
-    vertical contact force (N). Ground (three wheels): ψ̈ = ψ̇ = 0, and the CoP along x relative to the
-    base centre b̄ (m) from :func:`~toolbox.model.equations.cop_general_with_push` at the bar heights. With
-    ``f_x = g_x = 0`` the tilted part equals :func:`toolbox.viability.ocp.dynamics` ('exact').
+    Tilted: ψ̈ of :func:`~toolbox.model.equations.tilt_dynamics_exact` (motion along x only, θ = 0), or
+    with ``rigid`` of :func:`~toolbox.model.rigid_tilt.rigid_tilt_dynamics_exact` (pivot at the axle line,
+    the bodies' inertias; the push line turns about the axle too), the vertical contact force (N).
+    Ground (three wheels): ψ̈ = ψ̇ = 0, and the CoP along x relative to the base centre b̄ (m) from
+    :func:`~toolbox.model.equations.cop_general_with_push` at the bar heights (the same for both models:
+    nothing turns). With ``f_x = g_x = 0`` the tilted part equals :func:`toolbox.viability.ocp.dynamics`.
     """
     x, u = ca.SX.sym("x", 8), ca.SX.sym("u", 2)
     fx, gx = ca.SX.sym("f_x"), ca.SX.sym("g_x")
@@ -115,7 +123,10 @@ def push_dynamics(P: TwoMassParameters, d: float) -> ca.Function:
     q = ca.vertcat(b, zero, k, zero, zero, psi)
     q_dot = ca.vertcat(bd, zero, kd, zero, zero, psi_dot)
     q_dd = ca.vertcat(bdd, zero, kdd, zero, zero)
-    psi_dd, _, normal = tilt_dynamics_exact(P, d, q, q_dot, q_dd, F, G)
+    if rigid is None:
+        psi_dd, _, normal = tilt_dynamics_exact(P, d, q, q_dot, q_dd, F, G)
+    else:
+        psi_dd, _, normal = rigid_tilt_dynamics_exact(P, d, rigid, q, q_dot, q_dd, F, G)
     tilted = ca.vertcat(psi_dot, psi_dd, bd, bdd, u[0], kd, kdd, u[1])
     ground = ca.vertcat(0, 0, bd, bdd, u[0], kd, kdd, u[1])
     cop = cop_general_with_push(
@@ -140,12 +151,20 @@ def push_dynamics(P: TwoMassParameters, d: float) -> ca.Function:
 
 
 @lru_cache(maxsize=64)
-def push_rk4(P: TwoMassParameters, d: float, phase: str, profile: str, steps: int) -> ca.Function:
+def push_rk4(
+    P: TwoMassParameters,
+    d: float,
+    phase: str,
+    profile: str,
+    steps: int,
+    rigid: RigidBodyParameters | None = None,
+) -> ca.Function:
     """``F(x, u, h, t0, F, height_gain, D) -> x(h)``: RK4 over one interval of ``phase`` starting at push
     time ``t0`` (s), the push ``F · profile(t)`` (N) of duration D (s) entering as force ``gain·F·s(t)``
     and height moment ``height·gain·F·s(t)`` (``height_gain = (height, gain)``); 'recovery' ignores it.
-    The force is sampled at the start, middle and end of each sub-step, as the reduced plant does."""
-    f = push_dynamics(P, d)
+    The force is sampled at the start, middle and end of each sub-step, as the reduced plant does.
+    ``rigid``: the tilt of :func:`push_dynamics` with the rigid-body parameters (None: 'exact')."""
+    f = push_dynamics(P, d, rigid)
     x, u, h, t0 = ca.SX.sym("x", 8), ca.SX.sym("u", 2), ca.SX.sym("h"), ca.SX.sym("t0")
     Fm, hg, D = ca.SX.sym("F"), ca.SX.sym("hg", 2), ca.SX.sym("D")
     out = 2 if phase == "ground" else 0
@@ -183,7 +202,7 @@ class PushLimitResult:
         status: 'optimal', 'acceptable' (IPOPT's acceptable level) or 'failed' (no convergence, or a
             certification residual above :data:`~toolbox.viability.ocp.CERTIFY_TOLERANCE`).
         axis, duration (s), height (m), profile, gain (n·û), base_velocity (initial, along the tilt
-            direction, m/s): the problem.
+            direction, m/s): the problem; model: its tilt model (:data:`MODELS`).
         liftoff_time: t_l, s after the push start (= duration: never lifted during the push).
         push_end: the state at the push end, ``{name: value}`` over
             :data:`~toolbox.viability.ocp.STATE_NAMES` (rad, rad/s, m, m/s, m/s²).
@@ -218,6 +237,7 @@ class PushLimitResult:
     solve_time_s: float = 0.0
     iterations: int = 0
     ipopt_status: str = ""
+    model: str = "exact"
 
     @property
     def ok(self) -> bool:
@@ -246,6 +266,7 @@ class PushLimitResult:
                 "solve_time_s",
                 "iterations",
                 "ipopt_status",
+                "model",
             )
         }
         out["push_end"] = dict(self.push_end)
@@ -295,14 +316,24 @@ class _PushProblem:
 
 
 @lru_cache(maxsize=8)
-def _push_problem(P: TwoMassParameters, d: float, e_back: float, profile: str, N0: int, N1: int, N2: int):
+def _push_problem(
+    P: TwoMassParameters,
+    d: float,
+    e_back: float,
+    profile: str,
+    N0: int,
+    N1: int,
+    N2: int,
+    rigid: RigidBodyParameters | None = None,
+):
     """The NLP, built once per (parameters, edge, profile, interval counts).
 
     Variables ``w = (X (8(N+1)), U / U_SCALE (2N), F / F_SCALE, λ = t_l / D, h2 / H_SCALE)``; parameters
     ``p = (D, height, gain)``. Constraints ``g = (gaps (8N), λ·(cop − d) and λ·(−e_back − cop) at the
     phase-0 nodes (2(N0+1), ≤ 0), normal force at the tilted nodes (N1 + N2, ≥ 0), base velocity at
     mid-interval (N))``. The CoP constraints are scaled by λ: with no three-wheel phase (λ = 0) they are
-    void (the robot lifts off at once however hard it is pushed).
+    void (the robot lifts off at once however hard it is pushed). ``rigid``: the rigid-body tilt (None:
+    'exact').
     """
     N = N0 + N1 + N2
     nx = 8 * (N + 1)
@@ -316,7 +347,7 @@ def _push_problem(P: TwoMassParameters, d: float, e_back: float, profile: str, N
     lam = w[nx + 2 * N + 1]
     h2 = H_SCALE * w[nx + 2 * N + 2]
     h0, h1 = lam * D / N0, (1 - lam) * D / N1
-    f = push_dynamics(P, d)
+    f = push_dynamics(P, d, rigid)
     hs, t0s = [], []
     for i in range(N):
         if i < N0:
@@ -332,7 +363,7 @@ def _push_problem(P: TwoMassParameters, d: float, e_back: float, profile: str, N
     T0 = ca.horzcat(*t0s)
     pieces = []
     for ph, a, b in (("ground", 0, N0), ("pushed", N0, N0 + N1), ("recovery", N0 + N1, N)):
-        Fk = push_rk4(P, d, ph, profile, RK4_STEPS).map(b - a)
+        Fk = push_rk4(P, d, ph, profile, RK4_STEPS, rigid).map(b - a)
         pieces.append(X[:, a + 1 : b + 1] - Fk(X[:, a:b], U[:, a:b], H[:, a:b], T0[:, a:b], Fm, hg, D))
     gaps = ca.horzcat(*pieces)
     # phase-0 CoP at the nodes 0..N0 (force at the node times)
@@ -373,9 +404,10 @@ def _check(
         raise ConfigError(f"axis must be one of {list(AXIS_NAMES)}, got {axis!r}")
     if not isinstance(limits, ViabilityLimits):
         raise ConfigError(f"limits must be a ViabilityLimits, got {type(limits).__name__}")
-    if model != "exact":
+    if model not in MODELS:
         raise ConfigError(
-            f"model must be 'exact' for the push limit (relation (7) has no push), got {model!r}"
+            f"model must be one of {list(MODELS)} for the push limit (relation (7) has no push), "
+            f"got {model!r}"
         )
     if profile not in PROFILES:
         raise ConfigError(f"push profile must be one of {list(PROFILES)}, got {profile!r}")
@@ -406,6 +438,7 @@ def _guess(
     gain: float,
     profile: str,
     recovery_guess,
+    rigid: RigidBodyParameters | None = None,
 ) -> tuple[np.ndarray, float]:
     """Initial guess: the push of the rest-start limit's impulse (F D h ≈ I ψ̇_max, λ = 0) simulated with
     zero jerk through phase 1, then the rest-start optimum's recovery (``recovery_guess``: a
@@ -421,7 +454,7 @@ def _guess(
     rate = recovery_guess.psi_dot_max if recovery_guess is not None and recovery_guess.ok else 1.0
     F0 = (inertia * 0.8 * rate + P.total_mass * P.g * d * duration) / (mean * duration * height * gain)
     X = np.tile(x0, (N + 1, 1))
-    Fk = push_rk4(P, d, "pushed", profile, 4)
+    Fk = push_rk4(P, d, "pushed", profile, 4, rigid)
     h1 = duration / N1
     for j in range(N1):
         X[N0 + j + 1] = np.asarray(
@@ -460,12 +493,19 @@ def replay(
     *,
     force: float | None = None,
     steps: int = CERTIFY_STEPS,
+    rigid: RigidBodyParameters | None = None,
 ) -> np.ndarray:
     """States (N + 1, 8) at the nodes of ``result``'s phases, re-simulated from its initial state with its
     inputs, lift-off time and interval lengths (open loop, RK4 with ``steps`` sub-steps per interval),
     under the push ``force`` (N; default the optimum's F_lim). The phase sequence is the optimum's, so
-    this certifies the discretisation, not the lift-off logic (the reduced-plant replay does that)."""
+    this certifies the discretisation, not the lift-off logic (the reduced-plant replay does that).
+    The tilt model is the result's (``result.model``; 'rigid': ``rigid``, default
+    :func:`rigid_body_parameters`)."""
     P, d = robot.params, robot.axis(axis).d
+    if result.model == "rigid" and rigid is None:
+        rigid = rigid_body_parameters(robot, axis)
+    if result.model != "rigid":
+        rigid = None
     tr = result.trajectory
     F = result.force_max if force is None else float(force)
     t = np.asarray(tr["t"], float)
@@ -473,7 +513,7 @@ def replay(
     U = np.column_stack([tr[name] for name in INPUT_NAMES])
     X = np.empty((len(t), 8))
     X[0] = [tr[name][0] for name in STATE_NAMES]
-    fns = {i: push_rk4(P, d, ph, result.profile, int(steps)) for i, ph in enumerate(PHASES)}
+    fns = {i: push_rk4(P, d, ph, result.profile, int(steps), rigid) for i, ph in enumerate(PHASES)}
     hg = [result.height, result.gain]
     for i in range(len(t) - 1):
         fn = fns[int(phase[i])]
@@ -497,6 +537,7 @@ def push_limit(
     intervals: int = 120,
     recovery_time_max: float = 3.0,
     recovery_guess=None,
+    rigid: RigidBodyParameters | None = None,
 ) -> PushLimitResult:
     """F_lim: the largest push (peak force, N) of this shape that some admissible control survives.
 
@@ -510,12 +551,15 @@ def push_limit(
         profile: 'constant', 'ramp' or 'half_sine' (``force`` is the peak).
         gain: n·û, the push direction's component along the tilt direction, in [0.05, 1].
         base_velocity: initial base (and upper-body) velocity along the tilt direction, m/s.
-        model: only 'exact' (the linear relation (7) has no push term).
+        model: 'exact' (the two-mass rotation about the ground edge) or 'rigid' (the axle pivot and the
+            bodies' inertias, :mod:`toolbox.model.rigid_tilt`); the linear relation (7) has no push term.
         liftoff_intervals, push_intervals, intervals: N0, N1 (default ``D / 0.01`` within [10, 60]), N2.
         recovery_time_max: upper bound of the recovery after the push end, s (``T_max / N2`` ≲ 0.025 s
             keeps RK4 accurate, see :mod:`toolbox.viability.ocp`).
         recovery_guess: a :class:`~toolbox.viability.ViabilityResult` whose recovery seeds the initial
             guess; default: the rest-start limit ψ̇_max(ψ = 0) at ``base_velocity`` (one more solve).
+        rigid: with ``model='rigid'``, its parameters (default: :func:`rigid_body_parameters` of the
+            robot's link table); ignored otherwise.
 
     Returns:
         :class:`PushLimitResult`; a solver failure is ``status='failed'``, never an exception. Bad
@@ -537,7 +581,11 @@ def push_limit(
     d = robot.axis(axis).d
     e_back = back_extent(robot, axis)
     P = robot.params
-    prob = _push_problem(P, d, e_back, profile, N0, N1, N2)
+    if model == "rigid" and rigid is None:
+        rigid = rigid_body_parameters(robot, axis)
+    if model != "rigid":
+        rigid = None
+    prob = _push_problem(P, d, e_back, profile, N0, N1, N2, rigid)
     nx = prob.nx
     x0 = np.array([0.0, 0.0, 0.0, base_velocity, 0.0, 0.0, 0.0, 0.0])
 
@@ -567,8 +615,10 @@ def push_limit(
             base_velocity=base_velocity,
             intervals=N2,
             touchdown_time_bounds=(0.3, recovery_time_max),
+            model=model,
+            rigid=rigid,
         )
-    w0, _ = _guess(robot, axis, limits, prob, x0, duration, height, gain, profile, recovery_guess)
+    w0, _ = _guess(robot, axis, limits, prob, x0, duration, height, gain, profile, recovery_guess, rigid)
     w0 = np.clip(w0, lbx, ubx)
     p = [duration, height, gain]
 
@@ -592,7 +642,7 @@ def push_limit(
     t = np.r_[np.arange(N0 + 1) * h0, lam * duration + np.arange(1, N1 + 1) * h1]
     t = np.r_[t, duration + np.arange(1, N2 + 1) * h2]
     phase = np.r_[np.zeros(N0), np.ones(N1), np.full(N2, 2)].astype(int)
-    f = push_dynamics(P, d)
+    f = push_dynamics(P, d, rigid)
     fx = np.zeros(N + 1)
     in_push = np.arange(N + 1) <= N0 + N1
     prof = {
@@ -634,9 +684,10 @@ def push_limit(
         solve_time_s=solve_time,
         iterations=int(stats.get("iter_count", 0)),
         ipopt_status=ipopt_status,
+        model=model,
     )
     if finite:
-        fine = replay(robot, axis, result)
+        fine = replay(robot, axis, result, rigid=rigid)
         residual = float(np.max(np.abs(fine[:, 0] - Xs[:, 0])))
         fx_fine = fx[: N0 + 1]
         cop_fine = np.asarray(
