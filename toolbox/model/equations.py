@@ -315,6 +315,13 @@ def tilt_dynamics_exact(P: TwoMassParameters, d: float, q, q_dot, q_dd_actuated,
     )
 
 
+def point_acceleration(point, qs, qds, qdd):
+    """Second time derivative of ``point(qs)`` (an expression of the symbols ``qs``) along a motion of
+    rates ``qds`` and accelerations ``qdd``: ``J q̈ + ∂(J q̇)/∂q · q̇`` with J = ∂point/∂q (by CasADi)."""
+    J = ca.jacobian(point, qs)
+    return ca.mtimes(J, qdd) + ca.mtimes(ca.jacobian(ca.mtimes(J, qds), qs), qds)
+
+
 def tilt_dynamics_of_points(
     P: TwoMassParameters,
     d: float,
@@ -342,11 +349,7 @@ def tilt_dynamics_of_points(
     qdd = ca.vertcat(qdda, psi_dd)
     b, c, foot, direction = body_points(qs)
 
-    def acceleration(point):
-        J = ca.jacobian(point, qs)
-        return ca.mtimes(J, qdd) + ca.mtimes(ca.jacobian(ca.mtimes(J, qds), qs), qds)
-
-    b_dd, c_dd = acceleration(b), acceleration(c)
+    b_dd, c_dd = point_acceleration(b, qs, qds, qdd), point_acceleration(c, qs, qds, qdd)
     theta = qs[4]
     n3 = ca.vertcat(ca.cos(theta), ca.sin(theta), 0)
     t3 = ca.vertcat(-ca.sin(theta), ca.cos(theta), 0)

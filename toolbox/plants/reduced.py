@@ -50,8 +50,24 @@ import numpy as np
 from pydantic import Field, StrictBool, model_validator
 
 from toolbox.model.config import AXIS_NAMES
-from toolbox.model.equations import cop_general_with_push, tilt_dynamics_exact
-from toolbox.model.rigid_tilt import RigidBodyParameters, rigid_body_parameters, rigid_tilt_dynamics_exact
+from toolbox.model.equations import (
+    cop_general_with_push,
+    point_acceleration,
+    tilt_body_points,
+    tilt_dynamics_exact,
+)
+from toolbox.model.joint_yield import (
+    YIELD_JOINTS,
+    JointYieldParameters,
+    joint_torque_needed,
+    joint_yield_parameters,
+)
+from toolbox.model.rigid_tilt import (
+    RigidBodyParameters,
+    rigid_body_parameters,
+    rigid_tilt_body_points,
+    rigid_tilt_dynamics_exact,
+)
 from toolbox.model.robot import Robot
 from toolbox.model.strict import FiniteFloat, StrictOptions
 from toolbox.plants.base import Command, PlantState, Push
@@ -59,6 +75,9 @@ from toolbox.plants.base import Command, PlantState, Push
 # Layout of the integrator state x (world frame, SI).
 _B, _V, _O, _OREF, _YAW, _PSI, _PSID = slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8), 8, 9, 10
 _NX = 11
+# With ``upper_body_joints: effort_limited``: the upper body's yield δ (world, m) and its rate after them.
+_DELTA, _DELTAD = slice(11, 13), slice(13, 15)
+_NX_YIELD = 15
 # Layout of the command part of the parameters: v_cmd (2), yaw rate (1), upper-body velocity (2).
 _NCMD = 5
 # Layout of the diagnostics vector: b̄̈ (2), c̄̈ (2), ψ̈, CoP (2, world), vertical contact force, and how
@@ -116,6 +135,22 @@ class ReducedPlantConfig(StrictOptions):
             height r, i.e. on the ground). Three wheels down nothing changes (no rotation). The
             inertias need the link table to be the robot's (``ConfigError`` otherwise, e.g. with
             robot overrides of the masses).
+        upper_body_joints: how the leg joints hold the upper-body offset (:mod:`toolbox.model.joint_yield`):
+
+            * ``'ideal'`` (default): the offset is imposed whatever the push (today's plant);
+            * ``'effort_limited'``: imposed only while the torque each joint of ``yield_joints`` needs
+              stays within its effort limit (the link table's, times ``joint_effort_scale``); beyond it
+              that joint is free with its torque at the limit and the upper body swings on the base as a
+              pendulum about it (a yield δ of the upper body's bar position, forward for the pitch
+              joints, sideways for HipRoll), the joint's position loop (time constant
+              ``upper_body_time_constant``) bringing δ back to 0 within the limit. Every push then acts on
+              the upper body (the PyBullet plant pushes the torso), and the upper body's rotational
+              inertia about its CoM (link table) is the pendulum's. Needs the link table to be the
+              robot's for the inertia.
+        joint_effort_scale: factor on the link table's effort limits with ``'effort_limited'``, in
+            (0, 1000] (the PyBullet plant's option of the same name).
+        yield_joints: the joints that may yield, among HipPitch, KneePitch (forward) and HipRoll (left);
+            along a direction with several, the one of the largest |τ| / τ_max yields.
     """
 
     base_velocity_time_constant: FiniteFloat = Field(default=0.02, gt=0.0, le=1.0)
@@ -127,6 +162,16 @@ class ReducedPlantConfig(StrictOptions):
     slope_angle: FiniteFloat = Field(default=0.0, ge=0.0, le=MAX_SLOPE_ANGLE)
     slope_direction: FiniteFloat = Field(default=0.0, ge=-2 * math.pi, le=2 * math.pi)
     model: Literal["ideal", "inertia", "axle", "rigid"] = "ideal"
+    upper_body_joints: Literal["ideal", "effort_limited"] = "ideal"
+    joint_effort_scale: FiniteFloat = Field(default=1.0, gt=0.0, le=1000.0)
+    yield_joints: tuple[Literal["HipPitch", "KneePitch", "HipRoll"], ...] = Field(
+        default=("HipPitch", "KneePitch", "HipRoll"), min_length=1
+    )
+
+    @property
+    def joints_yield(self) -> bool:
+        """True if the leg joints may yield ('effort_limited')."""
+        return self.upper_body_joints == "effort_limited"
 
     @property
     def body_inertia(self) -> bool:
@@ -141,6 +186,10 @@ class ReducedPlantConfig(StrictOptions):
     @model_validator(mode="after")
     def _internal_step_resolves_the_loops(self) -> ReducedPlantConfig:
         step_max = min(0.01, 0.5 * min(self.base_velocity_time_constant, self.upper_body_time_constant))
+        if len(set(self.yield_joints)) != len(self.yield_joints):
+            raise ValueError(
+                f"yield_joints must be distinct names among {sorted(YIELD_JOINTS)}, got {self.yield_joints!r}"
+            )
         if not self.internal_step <= step_max:
             raise ValueError(
                 f"internal_step must be in (0, {step_max:g}] s (at most 0.01 s and half the smaller time "
@@ -277,6 +326,7 @@ class ReducedPlant:
         downhill = np.array([math.cos(beta), math.sin(beta), 0.0])
         self._slope_force = P.total_mass * g * math.sin(alpha) * downhill  # N, slope frame
         self._slope_height_moment = z_com * self._slope_force
+        self._nx = _NX_YIELD if self.config.joints_yield else _NX
         key = (robot.config.model_dump_json(), self.config.model_dump_json())
         if key not in _FUNCTIONS:  # pure Functions of the robot and the options: built once a process
             if len(_FUNCTIONS) >= _FUNCTIONS_KEPT:
@@ -326,7 +376,7 @@ class ReducedPlant:
         reach_x, reach_y = limits.upper_body_reach
         poly = self.robot.support_polygon
 
-        x = ca.SX.sym("x", _NX)
+        x = ca.SX.sym("x", self._nx)
         cmd = ca.SX.sym("cmd", _NCMD)
         F, G = ca.SX.sym("F", 3), ca.SX.sym("G", 3)
 
@@ -362,7 +412,12 @@ class ReducedPlant:
         step_functions: dict[str | None, ca.Function] = {}
         diag_functions: dict[str | None, ca.Function] = {}
         for axis in (None, *AXIS_NAMES):
-            if axis is None:  # three wheels: constant heights, CoP anywhere on the ground
+            if cfg.joints_yield:  # the joints may yield: the upper body's yield δ is solved with ψ̈
+                psi_dd, cop, normal_force, yield_dd = self._yielding_mechanics(
+                    axis, x, b_dd, offset_dd, yaw_rate, F, G
+                )
+                c_dd = b_dd + offset_dd + yield_dd
+            elif axis is None:  # three wheels: constant heights, CoP anywhere on the ground
                 cop = cop_general_with_push(
                     P,
                     ca.vertcat(b_bar, P.l),
@@ -396,10 +451,12 @@ class ReducedPlant:
             cop_base = ca.vertcat(cy * rel[0] + sy * rel[1], -sy * rel[0] + cy * rel[1])
             excess = ca.mtimes(ca.DM(poly.normals), cop_base) - ca.DM(poly.offsets)
             x_dot = ca.vertcat(v, b_dd, offset_dot, ub_vel, yaw_rate, psi_dot, psi_dd)
+            if cfg.joints_yield:
+                x_dot = ca.vertcat(x_dot, x[_DELTAD], yield_dd)
             diag = ca.vertcat(b_dd, c_dd, psi_dd, cop, normal_force, excess)
             rhs = ca.Function(f"rhs_{axis}", [x, cmd, F, G], [x_dot, diag])
 
-            xs, prm = ca.SX.sym("xs", _NX), ca.SX.sym("prm", _NPRM)
+            xs, prm = ca.SX.sym("xs", self._nx), ca.SX.sym("prm", _NPRM)
             c_s = prm[0:_NCMD]
             F0, G0, Fm, Gm, F1, G1 = (prm[_NCMD + 3 * k : _NCMD + 3 * k + 3] for k in range(6))
             dt = prm[_NPRM - 1]
@@ -422,6 +479,165 @@ class ReducedPlant:
             diag_out = _cse(rhs(xs, pd[0:_NCMD], pd[_NCMD : _NCMD + 3], pd[_NCMD + 3 :])[1])
             diag_functions[axis] = ca.Function(f"diag_{axis}", [xs, pd], [diag_out])
         return step_functions, diag_functions
+
+    def joint_yield_parameters(self) -> JointYieldParameters:
+        """The yielding joints (heights, effort limits) and the upper body's inertias the plant uses with
+        ``upper_body_joints: effort_limited`` (:func:`~toolbox.model.joint_yield.joint_yield_parameters`)."""
+        return joint_yield_parameters(self.config.yield_joints, effort_scale=self.config.joint_effort_scale)
+
+    def _yielding_mechanics(
+        self, axis: str | None, x: ca.SX, b_dd: ca.SX, offset_dd: ca.SX, yaw_rate: ca.SX, F: ca.SX, G: ca.SX
+    ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        """ψ̈, CoP, normal force and the yield acceleration δ̈ (world, 2) of one contact mode with the
+        joints' effort limits (:mod:`toolbox.model.joint_yield`).
+
+        The mechanics (the mode's CoP and ψ̈ with the actual offset ``o + δ`` and its acceleration
+        ``ö + δ̈``) is affine in δ̈. The joints' loop asks ``δ̈_loop = (−δ/τ_c − δ̇)/τ_c``; the torque each
+        joint needs for it decides, per direction (forward, left), whether the joint of the largest
+        |τ|/τ_max holds (δ̈ = δ̈_loop along it) or yields (its torque = ± τ_max); the two rows are
+        solved for δ̈ (Cramer's rule on the 2×2 system).
+        """
+        P, cfg = self._params, self.config
+        Y = self.joint_yield_parameters()
+        tau_c = cfg.upper_body_time_constant
+        b_bar, v, offset, offset_ref = x[_B], x[_V], x[_O], x[_OREF]
+        yaw, psi, psi_dot = x[_YAW], x[_PSI], x[_PSID]
+        delta, delta_dot = x[_DELTA], x[_DELTAD]
+        offset_dot = (offset_ref - offset) / tau_c
+        cy, sy = ca.cos(yaw), ca.sin(yaw)
+        directions = {"forward": ca.vertcat(cy, sy), "left": ca.vertcat(-sy, cy)}
+        # the pushes alone (the slope's part of gravity is in F, G at the whole CoM height)
+        push_f, push_g = F - ca.DM(self._slope_force), G - ca.DM(self._slope_height_moment)
+        upper_force = ca.DM(self._slope_force * P.m_c / P.total_mass)
+        off, off_dot = offset + delta, offset_dot + delta_dot
+        if axis is None:
+            normal3 = tangent3 = None
+        else:
+            geom = self.robot.axis(axis)
+            theta = yaw + geom.normal_angle
+            d_edge = float(self.robot.support_polygon.offsets[AXIS_NAMES.index(axis)])
+            rigid = self.rigid_body_parameters(axis)
+            normal3 = ca.vertcat(ca.cos(theta), ca.sin(theta), 0)
+            tangent3 = ca.vertcat(-ca.sin(theta), ca.cos(theta), 0)
+            qs, qds, qdds = ca.SX.sym("q", 6), ca.SX.sym("qd", 6), ca.SX.sym("qdd", 6)
+            if cfg.model == "ideal":
+                _, c_s, foot_s, dir_s = tilt_body_points(P, d_edge, qs)
+            else:
+                _, c_s, foot_s, dir_s = rigid_tilt_body_points(P, d_edge, rigid, qs)
+            kinematics = ca.Function(
+                "upper_body_kinematics",
+                [qs, qds, qdds],
+                [c_s, point_acceleration(c_s, qs, qds, qdds), foot_s, dir_s],
+            )
+            q = ca.vertcat(b_bar, off, theta, psi)
+            q_dot = ca.vertcat(v, off_dot, yaw_rate, psi_dot)
+
+        def tilted(k: ca.SX) -> ca.SX:
+            """A base-frame horizontal vector k after the tilt (the rotation (3) about the axis)."""
+            if axis is None:
+                return k
+            kn = ca.dot(k, normal3)
+            return ca.dot(k, tangent3) * tangent3 + kn * (
+                ca.cos(psi) * normal3 - ca.sin(psi) * ca.DM([0, 0, 1])
+            )
+
+        def mechanics(u: ca.SX, levers: dict[str, ca.SX]):
+            """(ψ̈, CoP, normal force, {joint: torque needed}) for the yield acceleration u (world, 2)
+            and the pendulum lever L (m) of the yield along each direction."""
+            off_dd = offset_dd + u
+            axes = {a: tilted(ca.vertcat(-e[1], e[0], 0)) for a, e in directions.items()}  # ẑ × a
+            phi_dd = {a: ca.dot(u, e) / levers[a] for a, e in directions.items()}
+            l_dot = sum((Y.inertia(a) * phi_dd[a] * axes[a] for a in directions), ca.DM.zeros(3))
+            if axis is None:
+                foot, line = ca.vertcat(b_bar, 0), ca.DM([0, 0, 1])
+                c, c_acc = ca.vertcat(b_bar + off, P.h), ca.vertcat(b_dd + off_dd, 0)
+                cop = cop_general_with_push(
+                    P, ca.vertcat(b_bar, P.l), c, ca.vertcat(b_dd, 0), c_acc, l_dot, foot, line, F, G
+                )
+                psi_dd, normal_force = ca.SX(0), P.total_mass * P.g - F[2]
+            else:
+                q_dd = ca.vertcat(b_dd, off_dd, 0)
+                line = kinematics(q, q_dot, ca.DM.zeros(6))[3]
+                # the yield's L̇ as the equivalent couple of pushes on the body line: ∂ × ΔG = −L̇
+                g_total = G - ca.cross(l_dot, line)
+                if cfg.model == "ideal":
+                    psi_dd, cop, normal_force = tilt_dynamics_exact(P, d_edge, q, q_dot, q_dd, F, g_total)
+                else:
+                    psi_dd, cop, normal_force = rigid_tilt_dynamics_exact(
+                        P, d_edge, rigid, q, q_dot, q_dd, F, g_total
+                    )
+                c, c_acc, foot, line = kinematics(q, q_dot, ca.vertcat(q_dd, psi_dd))
+            torques = {}
+            for joint in Y.joints:
+                k = axes[joint.direction]
+                alpha = phi_dd[joint.direction] + (0 if axis is None else psi_dd * ca.dot(tangent3, k))
+                torques[joint.name] = joint_torque_needed(
+                    P.m_c,
+                    P.g,
+                    foot + joint.pivot_height * line,
+                    k,
+                    joint.pivot_height,
+                    c,
+                    c_acc,
+                    line,
+                    push_f,
+                    push_g,
+                    upper_force,
+                    alpha,
+                    Y.inertia(joint.direction),
+                )
+            return psi_dd, cop, normal_force, torques
+
+        u_loop = (-delta / tau_c - delta_dot) / tau_c
+        by_direction = {a: [j for j in Y.joints if j.direction == a] for a in directions}
+        primary = {a: (P.h - js[0].pivot_height if js else 1.0) for a, js in by_direction.items()}
+        torques_loop = mechanics(u_loop, primary)[3]
+        yielding, limit, choice, levers = {}, {}, {}, {}
+        for a, js in by_direction.items():
+            if not js:
+                yielding[a], levers[a] = ca.SX(0), ca.SX(primary[a])
+                continue
+            ratio, torque, effort, lever, index = None, None, None, None, None
+            for i, j in enumerate(js):
+                r_j = ca.fabs(torques_loop[j.name]) / j.effort
+                if ratio is None:
+                    ratio, torque, effort, lever, index = (
+                        r_j,
+                        torques_loop[j.name],
+                        j.effort,
+                        P.h - j.pivot_height,
+                        0,
+                    )
+                else:
+                    better = r_j > ratio
+                    ratio = ca.if_else(better, r_j, ratio)
+                    torque = ca.if_else(better, torques_loop[j.name], torque)
+                    effort = ca.if_else(better, j.effort, effort)
+                    lever = ca.if_else(better, P.h - j.pivot_height, lever)
+                    index = ca.if_else(better, i, index)
+            yielding[a] = ratio > 1.0
+            limit[a] = ca.sign(torque) * effort
+            choice[a], levers[a] = index, lever
+        u = ca.SX.sym("u", 2)
+        torques_u = mechanics(u, levers)[3]
+        rows = []
+        for a, e in directions.items():
+            hold = ca.dot(u - u_loop, e)
+            js = by_direction[a]
+            if not js:
+                rows.append(hold)
+                continue
+            torque = torques_u[js[0].name]
+            for i, j in enumerate(js[1:], start=1):
+                torque = ca.if_else(choice[a] == i, torques_u[j.name], torque)
+            rows.append(ca.if_else(yielding[a], torque - limit[a], hold))
+        rows = ca.vertcat(*rows)
+        A = ca.jacobian(rows, u)
+        r0 = -ca.substitute(rows, u, ca.DM.zeros(2))
+        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+        u_sol = ca.vertcat(r0[0] * A[1, 1] - A[0, 1] * r0[1], A[0, 0] * r0[1] - A[1, 0] * r0[0]) / det
+        psi_dd, cop, normal_force, _ = mechanics(u_sol, levers)
+        return psi_dd, cop, normal_force, u_sol
 
     # ------------------------------------------------------------------------------------------
     # PlantBackend interface
@@ -462,7 +678,7 @@ class ReducedPlant:
                 raise ValueError(
                     f"psi must be in [0, fallen_angle = {self.config.fallen_angle:g}) rad, got {psi!r}"
                 )
-        self._x = np.zeros(_NX)
+        self._x = np.zeros(self._nx)
         self._x[_V] = v0
         self._x[_YAW] = float(yaw)
         self._x[_PSI] = float(psi)
@@ -518,8 +734,8 @@ class ReducedPlant:
             prm[23] = dt
             psi_prev, psi_dot_prev = float(self._x[_PSI]), float(self._x[_PSID])
             out = self._steppers[self._axis](self._x, prm)
-            self._x[:] = out[:_NX]
-            self._diag[:] = out[_NX:]
+            self._x[:] = out[: self._nx]
+            self._diag[:] = out[self._nx :]
             self._t, self._push_now = t1, p1
             self._after_substep(psi_prev, psi_dot_prev, dt)
         return self.truth()
@@ -544,6 +760,9 @@ class ReducedPlant:
                 [x[1] + x[5], x[3] + offset_dot[1], diag[3]],
             ]
         )
+        if self._nx == _NX_YIELD:  # the upper body's yield beyond the commanded offset
+            c[:, 0] += x[_DELTA]
+            c[:, 1] += x[_DELTAD]
         if self._axis is None:
             wheels = tuple(self.robot.wheel_positions)
             psi = (0.0, 0.0, 0.0)
@@ -628,6 +847,7 @@ class ReducedPlant:
             self._x[_V] = 0.0
             self._x[_OREF] = self._x[_O]
             self._x[_PSID] = 0.0
+            self._x[_NX:] = 0.0 if self._nx == _NX else np.concatenate([self._x[_DELTA], np.zeros(2)])
             self._diag[:] = 0.0
             self._diag[_DIAG_COP] = cop
             self.contact_normal_force = 0.0
