@@ -29,6 +29,9 @@ target ≥ 10×).
 heights 0.3–1.1 m, durations 0.02–0.5 s, force · height · duration 4–16 N·m·s) on each model and on
 PyBullet, and prints per model the share of pushes with PyBullet's outcome and, where both recover,
 of ψ_max within 20 % (the issue's targets: 90 % and within 20 %), then the disagreeing pushes.
+A model ``MODEL+yield`` (e.g. ``rigid+yield``) is the model with the leg joints' effort limits
+(``upper_body_joints: effort_limited``: the upper body yields as a pendulum when a hip or knee saturates);
+``--reduced-options`` adds ReducedPlantConfig fields to every reduced column.
 ``--pybullet-options`` passes PybulletPlantConfig fields to the PyBullet column (the
 ``plant: {pybullet: ...}`` section of the runs' scenario), to switch one effect at a time there.
 """
@@ -50,6 +53,7 @@ from toolbox.experiments.runner import run_scenario  # noqa: E402
 from toolbox.experiments.scenario import mpcs_for, parse_scenario  # noqa: E402
 
 MODELS = ("ideal", "inertia", "axle", "rigid")
+YIELD_SUFFIX = "+yield"  # e.g. 'rigid+yield': the model with upper_body_joints: effort_limited
 START = 0.2  # s
 PUSHES = {  # name: (duration s, height m, profile, force N or None for the bisection)
     "limit": (0.05, 0.9, "constant", None),
@@ -61,6 +65,18 @@ BRACKET = (200.0, 500.0)  # N, first bracket of the bisection
 
 PYBULLET_OPTIONS: dict = {}
 """PybulletPlantConfig fields of the PyBullet column (``--pybullet-options``)."""
+REDUCED_OPTIONS: dict = {}
+"""ReducedPlantConfig fields added to every reduced-plant column (``--reduced-options``)."""
+
+
+def reduced_options(name: str) -> dict:
+    """ReducedPlantConfig fields of a reduced-plant column: ``MODEL`` or ``MODEL+yield`` (the leg joints'
+    effort limits, ``upper_body_joints: effort_limited``), plus ``--reduced-options``."""
+    base = name.removesuffix(YIELD_SUFFIX)
+    out = {"model": base, **REDUCED_OPTIONS}
+    if name.endswith(YIELD_SUFFIX):
+        out["upper_body_joints"] = "effort_limited"
+    return out
 
 
 def run(row: str, force: float, backend: str, model: str | None, run_time: float) -> dict:
@@ -96,7 +112,7 @@ def run_push(
         ],
     }
     if model is not None:
-        data["plant"] = {"reduced": {"model": model}}
+        data["plant"] = {"reduced": reduced_options(model)}
     elif PYBULLET_OPTIONS:
         data["plant"] = {"pybullet": dict(PYBULLET_OPTIONS)}
     sc = parse_scenario(data, ROOT / "scenarios")
@@ -200,7 +216,7 @@ def open_loop(row: str, backend: str, model: str | None) -> str:
     if backend == "reduced":
         from toolbox.plants.reduced import ReducedPlantConfig
 
-        plant = make_plant("reduced", robot, config=ReducedPlantConfig(model=model))
+        plant = make_plant("reduced", robot, config=ReducedPlantConfig(**reduced_options(model)))
     else:
         from toolbox.plants.pybullet.options import PybulletPlantConfig
 
@@ -227,7 +243,7 @@ def plant_rtf(model: str) -> float:
     from toolbox.plants.reduced import ReducedPlant, ReducedPlantConfig
 
     robot = Robot(load_robot(ROOT / "configs/robots/pepper.yaml"))
-    plant = ReducedPlant(robot, ReducedPlantConfig(model=model))
+    plant = ReducedPlant(robot, ReducedPlantConfig(**reduced_options(model)))
     duration, height, profile, force = PUSHES["medium"]
     push = [Push(force=(force, 0.0, 0.0), height=height, start=START, duration=duration, profile=profile)]
     best = 0.0
@@ -243,7 +259,16 @@ def plant_rtf(model: str) -> float:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", default="limit,low,medium", help="comma-separated rows of: limit, low, medium")
-    ap.add_argument("--models", default=",".join(MODELS), help="reduced-plant models, comma-separated")
+    ap.add_argument(
+        "--models",
+        default=",".join(MODELS),
+        help="reduced-plant models, comma-separated, each optionally with '+yield' (joints' effort limits)",
+    )
+    ap.add_argument(
+        "--reduced-options",
+        default="{}",
+        help="ReducedPlantConfig fields of every reduced column, JSON ('{\"joint_effort_scale\": 2}')",
+    )
     ap.add_argument("--no-pybullet", action="store_true", help="skip the PyBullet column")
     ap.add_argument(
         "--pybullet-options",
@@ -266,12 +291,14 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rows = [r for r in args.rows.split(",") if r]
     models = [m for m in args.models.split(",") if m]
-    for name, allowed, given in (("--rows", PUSHES, rows), ("--models", MODELS, models)):
+    bases = [m.removesuffix(YIELD_SUFFIX) for m in models]
+    for name, allowed, given in (("--rows", PUSHES, rows), ("--models", MODELS, bases)):
         bad = [x for x in given if x not in allowed]
         if bad:
             print(f"{name}: unknown {bad}, allowed {list(allowed)}", file=sys.stderr)
             return 2
     PYBULLET_OPTIONS.update(json.loads(args.pybullet_options))
+    REDUCED_OPTIONS.update(json.loads(args.reduced_options))
     if args.grid:
         return push_grid(models, args.duration)
     columns = [("reduced", m) for m in models] + ([] if args.no_pybullet else [("pybullet", None)])
