@@ -27,7 +27,10 @@ a velocity loop ``b̄̈ = clip((v_cmd − ḃ̄)/τ_b, ±a_max)`` per world axis
 ``o = c̄ − b̄`` (world), a first-order position loop ``ȯ = (o_ref − o)/τ_c`` toward the integral
 ``o_ref`` of the commanded upper-body velocity (``o_ref`` optionally clamped to the reach box of the
 base frame, i.e. the joint limits). The actuators are ideal force sources: pushes do not move the
-base or the upper body, they change the CoP and the tilt.
+base or the upper body, they change the CoP and the tilt. With ``ReducedPlantConfig.upper_body_joints =
+'effort_limited'`` the leg joints hold the offset only within their effort limits: beyond them the upper
+body yields by δ (two more states, world, added to the offset) as a pendulum about the saturated joint
+(:mod:`toolbox.model.joint_yield`, :meth:`ReducedPlant._yielding_mechanics`).
 
 Integration: classical RK4 with a fixed internal step (the push force is sampled at the start, middle
 and end of each sub-step); lift-off is checked at the end of each sub-step, touchdown is located
