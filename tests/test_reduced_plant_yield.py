@@ -38,20 +38,28 @@ def _hand_joint(name: str) -> tuple[float, float]:
     """(height of the joint above the ground, m; its URDF effort limit, N·m), summed by hand."""
     table = load_link_table(DEFAULT_LINKS_PATH)
     geo = base_geometry(table, "StandInit")
-    knee = table.joints["KneePitch"]
-    heights = {"KneePitch": geo.ground_height, "HipPitch": geo.ground_height - knee.origin_xyz[2]}
+    knee, hip_pitch = table.joints["KneePitch"], table.joints["HipPitch"]
+    z_hip = geo.ground_height - knee.origin_xyz[2]
+    # the roll axis: the HipPitch joint's offset above the pitch axis, turned by the posture's hip pitch
+    z_roll = z_hip - hip_pitch.origin_xyz[2] * math.cos(geo.posture["HipPitch"])
+    heights = {"KneePitch": geo.ground_height, "HipPitch": z_hip, "HipRoll": z_roll}
     return heights[name], table.joints[name].limit.effort
 
 
-def _upper_inertia_yy() -> float:
+def _upper_inertia(axis: int) -> float:
+    """The upper body's inertia about its CoM about the base's x (0) or y (1) axis, kg·m²."""
     table = load_link_table(DEFAULT_LINKS_PATH)
     geo = base_geometry(table, "StandInit")
     frames = forward_kinematics(table, geo.posture)
     base = set(table.base_links())
-    return float(group_inertia(table, frames, [k for k in table.links if k not in base])[2][1, 1])
+    return float(group_inertia(table, frames, [k for k in table.links if k not in base])[2][axis, axis])
 
 
-@pytest.mark.parametrize("joint", ["HipPitch", "KneePitch"])
+def _upper_inertia_yy() -> float:
+    return _upper_inertia(1)
+
+
+@pytest.mark.parametrize("joint", ["HipPitch", "KneePitch", "HipRoll"])
 def test_saturated_joint_swings_as_a_pendulum_with_its_torque_at_the_limit(robot, joint):
     scale = 0.01  # a weak joint, so that a push small enough to keep three wheels down saturates it
     plant = ReducedPlant(
@@ -64,20 +72,23 @@ def test_saturated_joint_swings_as_a_pendulum_with_its_torque_at_the_limit(robot
     z_j, effort = _hand_joint(joint)
     tau_max = scale * effort
     F = 20.0
-    L, inertia = P.h - z_j, _upper_inertia_yy()
+    along, across = (1, 0) if joint == "HipRoll" else (0, 1)  # the roll joint yields sideways
+    L, inertia = P.h - z_j, _upper_inertia(across)
     m_eff = P.m_c * L + inertia / L
     needed = (z_j - PUSH_HEIGHT) * F  # at rest: the push's moment about the joint
     assert abs(needed) > tau_max  # saturated from the start, at the limit of the needed torque's sign
     omega, k = math.sqrt(P.m_c * P.g / m_eff), (needed - math.copysign(tau_max, needed)) / m_eff
-    pushes = [Push(force=(F, 0.0, 0.0), height=PUSH_HEIGHT, start=0.0, duration=5.0)]
+    force = [0.0, 0.0, 0.0]
+    force[along] = F
+    pushes = [Push(force=tuple(force), height=PUSH_HEIGHT, start=0.0, duration=5.0)]
     plant.reset()
     for _ in range(5):
         s = plant.step(Command(), 0.05, pushes)
         assert s.tilt_axis is None  # three wheels down: the base holds still
-        delta = s.c[0, 0] - s.b[0, 0]
+        delta = s.c[along, 0] - s.b[along, 0]
         expected = k / omega**2 * (1.0 - math.cosh(omega * s.t))
         assert delta == pytest.approx(expected, rel=1e-6, abs=1e-9)
-        assert s.c[1, 0] == pytest.approx(0.0, abs=1e-12)  # no sideways yield
+        assert s.c[across, 0] == pytest.approx(0.0, abs=1e-12)  # no yield across the push
         assert np.allclose(s.b[:, 0], 0.0, atol=1e-12)
     assert abs(delta) > 0.01  # the upper body swung by more than a centimetre
 
