@@ -153,3 +153,41 @@ def test_bad_yield_options_are_one_line_errors():
         ReducedPlantConfig(joint_effort_scale=0.0)
     with pytest.raises(ValueError, match="yield_joints"):
         ReducedPlantConfig(yield_joints=("Elbow",))
+
+
+def test_saturated_hip_while_tilting_holds_its_torque_at_the_limit(robot):
+    """Tilting about the front edge under a push from behind below the hips (ideal model, ground-edge
+    pivot): the hip torque of Newton–Euler about the hip axis, from the CoMs' world motion (equation (3)
+    written here, accelerations by central differences of the plant's trajectory), equals the limit."""
+    P = robot.params
+    z_j, effort = _hand_joint("HipPitch")
+    L, inertia = P.h - z_j, _upper_inertia_yy()
+    F, z = 200.0, PUSH_HEIGHT
+    plant = ReducedPlant(
+        robot, ReducedPlantConfig(upper_body_joints="effort_limited", yield_joints=("HipPitch",))
+    )
+    pushes = [Push(force=(F, 0.0, 0.0), height=z, start=0.0, duration=5.0)]
+    plant.reset()
+    plant.step(Command(), 0.06, pushes)
+    h = 0.001
+    states = [plant.truth()] + [plant.step(Command(), h, pushes) for _ in range(2)]
+    assert all(s.tilt_axis == "front" for s in states) and states[1].psi > 0.02
+    d = robot.axis("front").d
+    assert robot.axis("front").normal == pytest.approx((1.0, 0.0))
+
+    def world(s, x_bar: float, z_bar: float) -> np.ndarray:
+        px = s.b[0, 0] + d
+        c, sn = math.cos(s.psi), math.sin(s.psi)
+        return np.array([px + (x_bar - px) * c + z_bar * sn, z_bar * c - (x_bar - px) * sn])
+
+    cw = [world(s, s.c[0, 0], P.h) for s in states]
+    c_acc = (cw[0] - 2 * cw[1] + cw[2]) / h**2
+    deltas = [s.c[0, 0] - s.b[0, 0] for s in states]
+    delta_dd = (deltas[0] - 2 * deltas[1] + deltas[2]) / h**2
+    s = states[1]
+    J, Q = world(s, s.b[0, 0], z_j), world(s, s.b[0, 0], z)
+    r, q = cw[1] - J, Q - J
+    # (u × f)_y = u_z f_x − u_x f_z, with f = m_c (c̈ + g ẑ) and the push (F, 0)
+    moment = r[1] * P.m_c * c_acc[0] - r[0] * P.m_c * (c_acc[1] + P.g) - q[1] * F
+    torque = moment + inertia * (s.psi_ddot + delta_dd / L)
+    assert abs(torque) == pytest.approx(effort, rel=0.02)
