@@ -191,3 +191,12 @@ def test_saturated_hip_while_tilting_holds_its_torque_at_the_limit(robot):
     moment = r[1] * P.m_c * c_acc[0] - r[0] * P.m_c * (c_acc[1] + P.g) - q[1] * F
     torque = moment + inertia * (s.psi_ddot + delta_dd / L)
     assert abs(torque) == pytest.approx(effort, rel=0.02)
+
+
+def test_a_robot_that_is_not_the_link_tables_is_refused(robot):
+    from toolbox.exceptions import ConfigError
+    from toolbox.model.robot import Robot
+
+    cfg = robot.config.model_copy(update={"base": robot.config.base.model_copy(update={"mass": 30.0})})
+    with pytest.raises(ConfigError, match="base.mass"):
+        ReducedPlant(Robot(cfg), ReducedPlantConfig(upper_body_joints="effort_limited"))

@@ -485,7 +485,13 @@ class ReducedPlant:
 
     def joint_yield_parameters(self) -> JointYieldParameters:
         """The yielding joints (heights, effort limits) and the upper body's inertias the plant uses with
-        ``upper_body_joints: effort_limited`` (:func:`~toolbox.model.joint_yield.joint_yield_parameters`)."""
+        ``upper_body_joints: effort_limited`` (:func:`~toolbox.model.joint_yield.joint_yield_parameters`).
+
+        Raises:
+            ConfigError: if the link table is not the robot's (its two-mass split differs, e.g. with robot
+                overrides of the masses: the table's joint heights and inertia would not be this robot's).
+        """
+        rigid_body_parameters(self.robot, AXIS_NAMES[0])  # checks the table's two-mass split against ours
         return joint_yield_parameters(self.config.yield_joints, effort_scale=self.config.joint_effort_scale)
 
     def _yielding_mechanics(
