@@ -221,15 +221,15 @@ def test_fig8_report_puts_variants_side_by_side():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("backend,least_paper,least_recovery", [("reduced", 9, 9), ("pybullet", 8, 8)])
+@pytest.mark.parametrize("backend,least_paper,least_recovery", [("reduced", 9, 9), ("pybullet", 8, 9)])
 def test_fig8_compare_recovers_every_row_with_the_recovery_controller(
     tmp_path, backend, least_paper, least_recovery
 ):
     """The shipped comparison, end to end: one calibration per row (with paper.yaml), both variants on
     that force; on the reduced plant both controllers recover all nine rows; on PyBullet paper.yaml all
-    but strong_2 (base speed limit) and recovery.yaml all but strong_3 (its tilt recovered, it still
-    rocks between no_tilt and landing while braking at the end of the 5 s: README "Campaigns and
-    Fig. 8"); recovered rows touch down within ψ̇_lim + 0.05."""
+    but strong_2 (base speed limit) and recovery.yaml all nine (with the paper's no-tilt velocity weight
+    it lost strong_3, re-tilting while braking: README "Campaigns and Fig. 8"); recovered rows touch
+    down within ψ̇_lim + 0.05."""
     path = ROOT / "scenarios" / "fig8_compare.yaml"
     sc = load_scenario(path)
     out = tmp_path / "cmp"

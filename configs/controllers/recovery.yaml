@@ -5,9 +5,13 @@
 horizon: 20                   # N samples: 1.6 s horizon as the paper's, sampled finer
 sampling_period: 0.08         # T, s: the base reaches the planned acceleration 20 % sooner than at 0.1 s
 resolve_period: 0.02          # s: the robot's motion loop runs at 50 Hz [WG]
-no_tilt:                      # reference [1]; [WG] late-2013 weights
+no_tilt:                      # reference [1]; [WG] late-2013 weights, but for the velocity
   weights:
-    base_velocity: 100.0
+    base_velocity: 10.0       # paper.yaml 100 brakes at the CoP limit after a recovery, which the rigid
+                              # body does not hold (PyBullet Fig. 8 strong_3: re-tilts while braking from
+                              # 1.8 m/s, rocking at 5 s); 10: 9/9 Fig. 8 rows on PyBullet instead of 8/9,
+                              # the same F* in all 9 standing cells of the reduced-plant map, 0.5 m/s
+                              # reached as fast, the weak push still never tilts
     base_position: 0.0
     cop_centring: 10.0
     upper_body_centring: 100.0
