@@ -63,7 +63,10 @@ CASES = {
     "behind_0.5": ("behind", 0.5),
     "side_0.05": ("side", 0.05),
     "side_0.2": ("side", 0.2),
+    "side_0.5": ("side", 0.5),
     "diagonal_0.05": ("diagonal", 0.05),
+    "diagonal_0.2": ("diagonal", 0.2),
+    "diagonal_0.5": ("diagonal", 0.5),
 }
 START, HEIGHT = 0.2, 0.9
 
