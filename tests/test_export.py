@@ -419,8 +419,8 @@ def test_state_and_command_csv_round_trip(tmp_path):
 def short_command_export(tmp_path_factory):
     """N = 6 with the command options (lag compensation, first-sample tilt acceleration, upper body from
     the reference offset), recovery.yaml's reach cap delay and upper-body acceleration bound, no
-    external-force margin, its tilt push margin and exit rate, and the tilt disturbance observer
-    (filtered)."""
+    external-force margin, its tilt push margin, exit rate and exit push, and the tilt disturbance
+    observer (filtered)."""
     if shutil.which("cc") is None or shutil.which("make") is None:
         pytest.skip("no C toolchain")
     tmp = tmp_path_factory.mktemp("short_command_export")
@@ -441,6 +441,7 @@ def short_command_export(tmp_path_factory):
         supervisor__psi_dot_direct=0.4,
         supervisor__tilt_push_margin=7.5,
         supervisor__tilt_exit_rate=0.1,
+        supervisor__tilt_exit_push=2.0,
     )
     out = tmp / "export"
     _, prep = export_controller(ROBOT_YAML, ctrl_yaml, out, prefix="tbx")
@@ -455,7 +456,7 @@ def test_short_export_of_the_command_options_matches_python(short_command_export
     assert cc.command.base_velocity_time_constant == 0.02 and cc.command.tilt_acceleration == "first_sample"
     assert cc.command.upper_body_source == "reference"
     assert cc.tilt.upper_body_reach_cap_delay == 1 and cc.supervisor.external_force_margin is None
-    assert cc.tilt.upper_body_acceleration_limit == 5.0
+    assert cc.tilt.upper_body_acceleration_limit == 5.0 and cc.supervisor.tilt_exit_push == 2.0
     shipped = [load_scenario(SCENARIOS / "strong_push.yaml")]
     scenarios = [example_scenario(rc, cc), *(Scenario(s.spec, s.path, rc, cc) for s in shipped)]
     recs = record_scenarios(scenarios, rc, cc, prep.mpcs)

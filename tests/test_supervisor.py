@@ -401,3 +401,32 @@ def test_landing_goes_back_to_tilt_when_pushed_over():
     assert sup.update(0.04, 0.02, 0.3, "front").state == LANDING
     d = sup.update(0.06, 0.02, 0.3, "front", psi_ddot=4.6)
     assert d.state == TILT and "tilt_push_margin" in d.reason
+
+
+def test_tilt_exit_push_keeps_tilt_while_a_push_is_estimated():
+    """tilt_exit_push 2 kg·m: with a safe prediction and ψ̇ below the exit rate, tilt stays while the push
+    estimate is below −2 (a push tipping the robot still acts) and hands over to landing once it is not
+    (−1.9, or no estimate given); without the option the same −5 estimate does not hold tilt; it needs
+    tilt.disturbance in a controller config."""
+    cfg = CFG.model_copy(update={"tilt_exit_push": 2.0})
+    sup, _ = make(SAFE, cfg=cfg)
+    sup.update(0.0, 0.02, 2.0, "front")
+    assert sup.state == TILT
+    d = sup.update(0.02, 0.03, 0.05, "front", push_estimate=-5.0)
+    assert d.state == TILT and "tilt_exit_push" in d.reason
+    assert sup.update(0.04, 0.03, 0.05, "front", push_estimate=-2.1).state == TILT
+    assert sup.update(0.06, 0.03, 0.05, "front", push_estimate=-1.9).state == LANDING
+    sup, _ = make(SAFE, cfg=cfg)
+    sup.update(0.0, 0.02, 2.0, "front")
+    assert sup.update(0.02, 0.03, 0.05, "front").state == LANDING  # no estimate: not checked
+    sup, _ = make(SAFE)
+    sup.update(0.0, 0.02, 2.0, "front")
+    assert sup.update(0.02, 0.03, 0.05, "front", push_estimate=-5.0).state == LANDING  # the paper's rule
+    from toolbox.exceptions import ConfigError
+    from toolbox.model.config import load_controller, parse_controller
+
+    root = Path(__file__).resolve().parents[1]
+    data = load_controller(root / "configs/controllers/paper.yaml").model_dump()
+    data["supervisor"]["tilt_exit_push"] = 2.0
+    with pytest.raises(ConfigError, match="tilt_exit_push needs the push estimate tilt.disturbance"):
+        parse_controller(data, "test")

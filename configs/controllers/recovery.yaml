@@ -46,6 +46,10 @@ supervisor:                   # Fig. 4
                               # may still act: with psi_dot_l the robot landed mid-push, 0.5 s 67.5 N;
                               # with 0.15 the diagonal 0.5 s push at 103 N went on landing and fell;
                               # with 0.05, on PyBullet, a 140 N 0.05 s push kept it in tilt until it fell)
+  tilt_exit_push: 2.0         # kg m: and not while the push estimate (tilt.disturbance) is below -2, i.e.
+                              # a tipping push of > 22 N at 0.9 m still acts. Driving at 0.5 m/s, 0.5 s
+                              # from behind: the base held psi_dot < 0.1 against a 70 N push, landing
+                              # (0.38-0.52 s) let it tip again and it fell; with it 70 N recovered
   tilt_push_margin: 7.5       # rad/s^2: a detected tilt with psi_ddot > passive + 7.5 goes to tilt at
                               # once (reduced plant: the weak push peaks at 7.1, a 0.5 s push near the
                               # limit shows 8.8). Detected tilts going to landing first hold the base

@@ -196,7 +196,8 @@ class Controller:
             self._c.x[:, 2] = 0.0
             self._initialised = True
         axis = measured.tilt_axis
-        decision = self.supervisor.update(t, measured.psi, measured.psi_dot, axis, measured.psi_ddot)
+        push = self.disturbance.value if self.disturbance is not None else None  # last tilt period's
+        decision = self.supervisor.update(t, measured.psi, measured.psi_dot, axis, measured.psi_ddot, push)
         state = decision.state
         axis = decision.axis if state in (TILT, LANDING) else None
         dt = self.period

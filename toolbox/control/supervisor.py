@@ -32,7 +32,11 @@ touchdown rate with |ψ̇_td| above the limit):
    gravity-only tilt acceleration by more than ``external_force_margin``, an external force (the push)
    is still acting: the safe landing is not concluded yet and the state stays 'no_tilt' (an unsafe
    prediction still goes to 'tilt'). Without this, a push detected early goes no_tilt → landing → tilt.
-4. 'tilt' → 'landing' when ψ̇ ≤ ψ̇_l and the estimator predicts a touchdown with |ψ̇_td| ≤ ψ̇_lim.
+4. 'tilt' → 'landing' when ψ̇ ≤ ψ̇_l (``tilt_exit_rate`` if set) and the estimator predicts a
+   touchdown with |ψ̇_td| ≤ ψ̇_lim; with ``tilt_exit_push`` set, not while the push estimate δ given to
+   :meth:`Supervisor.update` (kg·m, the tilt MPC's ``tilt.disturbance``, negative when the push tips the
+   robot further) is below −``tilt_exit_push``: a long push that the base is holding at ψ̇ ≈ 0 still
+   acts, and landing (which holds the base) would let it tip the robot again.
 5. 'landing' → 'tilt' (hysteresis) when ψ > ``tilt_detection_angle`` and (ψ̇ > ψ̇_l, or no touchdown,
    or |ψ̇_td| > ψ̇_lim + ``retilt_rate_margin``, by default ``tilt_detection_rate``).
 6. 'landing' → 'no_tilt' once ψ ≤ ``landed_angle`` has held continuously for ``settle_time`` s (the
@@ -203,12 +207,21 @@ class Supervisor:
     # ------------------------------------------------------------------------------------------------
 
     def update(
-        self, t: float, psi: float, psi_dot: float, axis: str | None, psi_ddot: float | None = None
+        self,
+        t: float,
+        psi: float,
+        psi_dot: float,
+        axis: str | None,
+        psi_ddot: float | None = None,
+        push_estimate: float | None = None,
     ) -> SupervisorDecision:
         """One supervisor step at time ``t`` (s) with the tilt state (ψ rad, ψ̇ rad/s) about ``axis``.
 
         ``psi_ddot`` (rad/s², optional) is the measured tilt acceleration; when given, a safe landing is
-        not concluded from 'no_tilt' while it shows an external force (rule 3b).
+        not concluded from 'no_tilt' while it shows an external force (rule 3b). ``push_estimate``
+        (kg·m, optional) is the tilt MPC's estimate δ of the external moment about the edge over g (the
+        last tilt period's; negative tips the robot further); with ``tilt_exit_push`` it holds 'tilt'
+        (rule 4).
         """
         t, psi, psi_dot = float(t), float(psi), float(psi_dot)
         if not (math.isfinite(t) and math.isfinite(psi) and math.isfinite(psi_dot)):
@@ -233,7 +246,7 @@ class Supervisor:
         if axis is not None:
             self.axis = axis
         if self.state == TILT:
-            return self._from_tilt(t, psi, psi_dot)
+            return self._from_tilt(t, psi, psi_dot, push_estimate)
         return self._from_landing(t, psi, psi_dot, psi_ddot)
 
     # ------------------------------------------------------------------------------------------------
@@ -291,7 +304,9 @@ class Supervisor:
             return f"psi_ddot {psi_ddot:.2f} > passive {passive:.2f} + {name} {margin:.2f}"
         return None
 
-    def _from_tilt(self, t: float, psi: float, psi_dot: float) -> SupervisorDecision:
+    def _from_tilt(
+        self, t: float, psi: float, psi_dot: float, push_estimate: float | None = None
+    ) -> SupervisorDecision:
         cfg = self.cfg
         if self.axis is None:  # cannot happen: tilt is entered with an axis
             return self._stay(None, "tilt without axis")
@@ -299,6 +314,11 @@ class Supervisor:
         if psi_dot > cfg.exit_rate:
             name = "psi_dot_l" if cfg.tilt_exit_rate is None else "tilt_exit_rate"
             return self._stay(pred, f"psi_dot {psi_dot:.2f} > {name} {cfg.exit_rate:.2f}")
+        pushing = cfg.tilt_exit_push is not None and push_estimate is not None
+        if pushing and push_estimate < -cfg.tilt_exit_push:
+            return self._stay(
+                pred, f"push estimate {push_estimate:.2f} < -tilt_exit_push {cfg.tilt_exit_push:.2f} kg m"
+            )
         lim = cfg.psi_dot_impact_limit
         if pred.touchdown and abs(pred.touchdown_rate) <= lim:
             return self._go(

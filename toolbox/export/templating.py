@@ -260,6 +260,8 @@ def write_templates(
         tilt_exit_rate=c_double(sup.exit_rate),
         has_push_margin=int(sup.tilt_push_margin is not None),
         tilt_push_margin=c_double(0.0 if sup.tilt_push_margin is None else sup.tilt_push_margin),
+        has_exit_push=int(sup.tilt_exit_push is not None),
+        tilt_exit_push=c_double(0.0 if sup.tilt_exit_push is None else sup.tilt_exit_push),
         retilt_rate_margin=c_double(prep.supervisor.retilt_rate_margin),
         time_eps=c_double(TIME_EPS),
         dt=c_double(ctrl.resolve_period),

@@ -433,6 +433,15 @@ class SupervisorConfig(_Strict):
         "enough to tip the robot still acts; the impact prediction assumes it has ended); null (default, "
         "the paper): not checked.",
     )
+    tilt_exit_push: float | None = Field(
+        default=None,
+        gt=0.0,
+        le=100.0,
+        description="kg·m: tilt does not hand over to landing while the tilt MPC's push estimate δ "
+        "(tilt.disturbance, the last tilt period's value; a push F at height z gives −F z / g) is below "
+        "−tilt_exit_push, i.e. while a push tipping the robot further is still estimated to act; needs "
+        "tilt.disturbance; null (default, the paper): not checked.",
+    )
     impact_estimator: Literal["paper", "exact_rotation"] = Field(
         default="paper", description="'paper': (28)–(31); 'exact_rotation': from the exact model (3)."
     )
@@ -584,6 +593,11 @@ class ControllerConfig(_Strict):
             raise ValueError(
                 "tilt.disturbance is implemented for tilt.model 'linear' only; set it to null or the model "
                 "to 'linear'"
+            )
+        if self.supervisor.tilt_exit_push is not None and self.tilt.disturbance is None:
+            raise ValueError(
+                "supervisor.tilt_exit_push needs the push estimate tilt.disturbance (set it, or set "
+                "tilt_exit_push to null)"
             )
         return self
 
