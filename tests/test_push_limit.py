@@ -138,14 +138,17 @@ def test_cell_push_limit_solves_once_per_push_shape(tmp_path, robot, monkeypatch
     kw = {"direction": "side", "duration": 0.2, "height": HEIGHT, "profile": "constant", "speed": 0.5}
     a = cell_push_limit(robot, ctrl, cache=tmp_path, **kw)
     b = cell_push_limit(robot, ctrl, cache=tmp_path, **kw)
-    assert len(calls) == 1 and not a["cached"] and b["cached"] and b["force"] is None
-    axis, _, gain, v = calls[0]
+    # the driving cell first solves (and caches) the same push from standing, its warm start
+    assert len(calls) == 2 and not a["cached"] and b["cached"] and b["force"] is None
+    assert calls[0][3] == 0.0
+    axis, _, gain, v = calls[1]
     assert axis == "left" and v == pytest.approx(0.5 * robot.axis("left").normal[0])
+    assert cell_push_limit(robot, ctrl, cache=tmp_path, **{**kw, "speed": 0.0})["cached"]
     other = ctrl.model_copy(
         update={"supervisor": ctrl.supervisor.model_copy(update={"psi_dot_impact_limit": 0.5})}
     )
     cell_push_limit(robot, other, cache=tmp_path, **kw)
-    assert len(calls) == 2 and calls[1][1] == 0.5
+    assert len(calls) == 4 and calls[3][1] == 0.5
 
 
 # -- the optimal control problem -----------------------------------------------------------------
@@ -259,3 +262,54 @@ def test_limit_decreases_with_duration_and_grows_with_each_limit(robot, limits, 
         weaker = push_limit(robot, "front", dataclasses.replace(limits, **change), 0.05, HEIGHT, **FAST)
         assert weaker.ok, change
         assert weaker.force_max < optimum.force_max * 0.995, change
+
+
+def _closed_loop_recovers(direction: str, duration: float, speed: float, force: float) -> bool:
+    """recovery.yaml on the reduced plant, driving forward at ``speed`` m/s, a constant push of ``force``
+    N at 0.9 m from ``direction`` (the recovery map's cell, start 0.2 s, 4 s run): recovered?"""
+    from toolbox.experiments.recovery_map_spec import DIRECTIONS
+    from toolbox.experiments.runner import run_scenario
+    from toolbox.experiments.scenario import mpcs_for, parse_scenario
+
+    a = math.radians(DIRECTIONS[direction])
+    data = {
+        "name": "cell",
+        "description": "a recovery-map cell at one force",
+        "robot": str(ROBOT),
+        "controller": str(ROOT / "configs/controllers/recovery.yaml"),
+        "backend": "reduced",
+        "duration": 4.0,
+        "initial": {"base_velocity": [speed, 0.0]},
+        "reference": {"base_velocity": [speed, 0.0]},
+        "pushes": [
+            {
+                "force": [force * math.cos(a), force * math.sin(a), 0.0],
+                "height": HEIGHT,
+                "start": 0.2,
+                "duration": duration,
+                "profile": "constant",
+            }
+        ],
+    }
+    sc = parse_scenario(data, ROOT / "scenarios" / "cell.yaml")
+    return bool(run_scenario(sc, backend="reduced", mpcs=mpcs_for(sc)).summary["recovered"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("direction, force", [("diagonal", 510.0), ("side", 440.0)])
+def test_cell_push_limit_is_above_a_push_the_closed_loop_recovers(robot, direction, force):
+    """F_lim bounds every controller: the recovery-map cells (0.05 s, driving at 0.5 m/s) whose single
+    IPOPT start failed (diagonal) or stopped at 360 N (side) while recovery.yaml on the reduced plant
+    recovers 510 N / 440 N there (checked here, independently of the limit). With the push posed along
+    the tilt direction and the map's starts, F_lim is at least that force; the diagonal push is the push
+    from behind scaled by 1 / (n·û) (the same problem)."""
+    from toolbox.experiments.recovery_map import cell_push_limit
+
+    assert _closed_loop_recovers(direction, 0.05, 0.5, force)
+    ctrl = load_controller(ROOT / "configs/controllers/recovery.yaml")
+    kw = {"duration": 0.05, "height": HEIGHT, "profile": "constant", "speed": 0.5}
+    lim = cell_push_limit(robot, ctrl, direction=direction, **kw)
+    assert lim["force"] is not None and lim["force"] >= force, lim.get("starts")
+    if direction == "diagonal":
+        behind = cell_push_limit(robot, ctrl, direction="behind", **kw)
+        assert lim["force"] * lim["gain"] == pytest.approx(behind["force"], rel=1e-6)

@@ -38,6 +38,7 @@ Scenario file::
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import time
@@ -308,6 +309,13 @@ def recovery_ratio(
 
 _MOTION = ("base_velocity", "base_acceleration", "upper_body_offset", "upper_body_velocity")
 
+PUSH_LIMIT_FORCE_SCALES: tuple[float, ...] = (1.0,)
+"""The impulse-guess starts of :func:`cell_push_limit`'s push-limit solve (``force_scales`` of
+:func:`toolbox.viability.push.push_limit`). A driving cell starts instead from the standing cell's
+optimum (its base motion shifted to the initial velocity), and from these only if that fails: from the
+side the impulse guess stopped at 360 N after ~3000 iterations (15 min on a loaded machine), the warm
+start found 490.6 N in 59 (13 s); from behind both gave 386.1 N."""
+
 
 # --------------------------------------------------------------------------------------------------
 # The push-inclusive limit of a cell's push (the force ratio's denominator)
@@ -341,7 +349,7 @@ def cell_push_limit(
 
     from toolbox import atomic
     from toolbox.viability import ViabilityLimits
-    from toolbox.viability.push import liftoff_axis, push_limit
+    from toolbox.viability.push import PushLimitResult, liftoff_axis, push_limit
 
     axis, gain = liftoff_axis(robot, math.radians(DIRECTIONS[direction]))
     limits = ViabilityLimits.from_configs(robot, controller_config, axis=axis)
@@ -355,6 +363,9 @@ def cell_push_limit(
         "height": float(height),
         "profile": profile,
         "base_velocity": v_along,
+        # how it is solved (older single-start results are not reused): the impulse-guess starts, a
+        # driving cell from the standing optimum first
+        "starts": {"force_scales": list(PUSH_LIMIT_FORCE_SCALES), "warm_start": "standing", "posed": "along"},
     }
     key = hashlib.sha256(json.dumps(problem, sort_keys=True).encode()).hexdigest()[:20]
     path = None if cache is None else Path(cache) / f"{key}.json"
@@ -364,14 +375,22 @@ def cell_push_limit(
         except json.JSONDecodeError:
             pass  # a damaged cache entry: solve again
     clock = time.perf_counter()
+    warm = None
+    if float(speed) != 0.0:  # the same push from standing, one more start (its base motion shifted)
+        shape = {"direction": direction, "duration": duration, "height": height, "profile": profile}
+        standing = cell_push_limit(robot, controller_config, speed=0.0, cache=cache, **shape)
+        if standing.get("trajectory") and standing.get("force") is not None:
+            warm = PushLimitResult.from_dict(standing)
     try:
-        res = push_limit(
-            robot, axis, limits, duration, height, profile=profile, gain=gain, base_velocity=v_along
-        )
+        kw = {"profile": profile, "gain": gain, "base_velocity": v_along}
+        solve = functools.partial(push_limit, robot, axis, limits, duration, height, **kw)
+        res = solve(force_scales=(), warm_start=warm) if warm is not None else None
+        if res is None or not res.ok:  # standing, or the warm start failed: the impulse-guess starts
+            res = solve(force_scales=PUSH_LIMIT_FORCE_SCALES)
     except ConfigError as exc:
         out = {"force": None, "status": f"not posed: {exc}", "axis": axis, "gain": gain}
     else:
-        out = res.to_dict()
+        out = res.to_dict(trajectory=True)
         out["force"] = res.force_max if res.ok else None
         out["wall_time_s"] = time.perf_counter() - clock
     out["base_velocity"] = v_along
@@ -425,7 +444,7 @@ def execute_cell(payload: dict[str, Any], cell: CellSpec) -> dict[str, Any]:
     if cell.push_limit:
         push = scenario.data["pushes"][0]
         cache = Path(payload["out"]).parent.parent / "push_limits"
-        entry["push_limit"] = cell_push_limit(
+        entry["push_limit"] = limit = cell_push_limit(
             Robot(scenario.robot_config),
             scenario.controller_config,
             direction=cell.direction,
@@ -435,7 +454,8 @@ def execute_cell(payload: dict[str, Any], cell: CellSpec) -> dict[str, Any]:
             speed=cell.speed,
             cache=cache,
         )
-        f_lim = entry["push_limit"].get("force")
+        limit.pop("trajectory", None)  # kept in the cache (a driving cell's warm start), not the summary
+        f_lim = limit.get("force")
         if force is not None and f_lim is not None and f_lim > 0.0:
             entry["force_ratio"] = force / f_lim
     if force is not None:

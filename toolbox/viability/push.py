@@ -35,6 +35,16 @@ that touches down during the push and lifts off again is not represented); motio
 direction only (the base does not move along the axis, no yaw); the CoP along the axis in phase 0 is not
 constrained (the push along the axis and a triangle corner are ignored).
 
+Starts. The NLP is posed for the force along the tilt direction (parameter gain 1; F_lim = F_along /
+(n·û)): a diagonal push is the push from behind scaled, the same problem, solved the same way. IPOPT
+finds a local optimum of this non-convex problem, a lower bound of the limit: ``force_scales`` gives one
+start per scale of the impulse guess and ``warm_start`` one more from a solved problem of the same shape
+(the recovery maps' driving cells start from the same push standing, its base motion shifted to the
+initial velocity); the largest certified force of the starts is the result. Measured (driving at
+0.5 m/s, 0.05 s push from the side about the left edge, initial velocity −0.256 m/s along its normal):
+the impulse guess stopped at 360 N, a push the controller beats by 24 %, the standing optimum (480 N)
+as warm start gives 490.6 N in 59 iterations (13 s).
+
 Each optimum is certified: its inputs, lift-off time and interval lengths are re-simulated through the
 same phases by RK4 with :data:`~toolbox.viability.ocp.CERTIFY_STEPS` sub-steps per interval (residual: the
 largest |ψ| difference at the nodes; the largest phase-0 CoP excess); a residual above
@@ -47,7 +57,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import lru_cache
 from typing import Any
 
@@ -218,6 +228,7 @@ class PushLimitResult:
     solve_time_s: float = 0.0
     iterations: int = 0
     ipopt_status: str = ""
+    starts: tuple[dict[str, Any], ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -249,9 +260,21 @@ class PushLimitResult:
             )
         }
         out["push_end"] = dict(self.push_end)
+        out["starts"] = [dict(st) for st in self.starts]
         if trajectory:
             out["trajectory"] = {k: np.asarray(v, float).tolist() for k, v in self.trajectory.items()}
         return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PushLimitResult:
+        """The result of :meth:`to_dict` (``trajectory=True``: the trajectory as arrays; without it the
+        trajectory is empty and the result cannot seed a warm start)."""
+        names = {f.name for f in fields(cls)}
+        kw = {k: v for k, v in data.items() if k in names and k not in ("trajectory", "starts")}
+        kw["trajectory"] = {k: np.asarray(v, float) for k, v in (data.get("trajectory") or {}).items()}
+        kw["starts"] = tuple(dict(st) for st in data.get("starts") or ())
+        kw["push_end"] = dict(data.get("push_end") or {})
+        return cls(**kw)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -406,10 +429,12 @@ def _guess(
     gain: float,
     profile: str,
     recovery_guess,
+    force_scale: float = 1.0,
 ) -> tuple[np.ndarray, float]:
-    """Initial guess: the push of the rest-start limit's impulse (F D h ≈ I ψ̇_max, λ = 0) simulated with
-    zero jerk through phase 1, then the rest-start optimum's recovery (``recovery_guess``: a
-    :class:`~toolbox.viability.ViabilityResult` or None for a straight line down in 1 s)."""
+    """Initial guess: ``force_scale`` × the push of the rest-start limit's impulse (F D h ≈ I ψ̇_max,
+    λ = 0) simulated with zero jerk through phase 1, then the rest-start optimum's recovery
+    (``recovery_guess``: a :class:`~toolbox.viability.ViabilityResult` or None for a straight line down in
+    1 s)."""
     N0, N1, N2 = prob.N0, prob.N1, prob.N2
     N = N0 + N1 + N2
     d = robot.axis(axis).d
@@ -420,6 +445,7 @@ def _guess(
     mean = {"constant": 1.0, "ramp": 0.5, "half_sine": 2.0 / math.pi}[profile]
     rate = recovery_guess.psi_dot_max if recovery_guess is not None and recovery_guess.ok else 1.0
     F0 = (inertia * 0.8 * rate + P.total_mass * P.g * d * duration) / (mean * duration * height * gain)
+    F0 *= force_scale
     X = np.tile(x0, (N + 1, 1))
     Fk = push_rk4(P, d, "pushed", profile, 4)
     h1 = duration / N1
@@ -451,6 +477,26 @@ def _guess(
     X[-1, 0] = 0.0
     w0 = np.r_[X.ravel(), (U / U_SCALE).ravel(), F0 / F_SCALE, 0.0, h2 / H_SCALE]
     return w0, F0
+
+
+def _warm_guess(prob: _PushProblem, warm: PushLimitResult, x0: np.ndarray) -> np.ndarray | None:
+    """Initial guess from another solved push limit of the same interval counts (``warm``), its base
+    motion shifted to the initial velocity of ``x0`` (b̄̇ + Δv, b̄ + Δv t: the tilt dynamics do not
+    depend on the base velocity, only its bound does); None if the counts differ or it failed."""
+    tr = warm.trajectory
+    N = prob.N0 + prob.N1 + prob.N2
+    if not warm.ok or not tr or len(tr["t"]) != N + 1:
+        return None
+    t = np.asarray(tr["t"], float)
+    X = np.column_stack([np.asarray(tr[name], float) for name in STATE_NAMES])
+    U = np.column_stack([np.asarray(tr[name], float) for name in INPUT_NAMES])
+    dv = float(x0[3]) - float(X[0, 3])
+    X[:, 3] += dv
+    X[:, 2] += dv * t
+    X[0] = x0
+    lam = warm.liftoff_time / warm.duration
+    h2 = warm.touchdown_time / prob.N2
+    return np.r_[X.ravel(), (U / U_SCALE).ravel(), warm.force_along / F_SCALE, lam, h2 / H_SCALE]
 
 
 def replay(
@@ -497,6 +543,8 @@ def push_limit(
     intervals: int = 120,
     recovery_time_max: float = 3.0,
     recovery_guess=None,
+    force_scales: tuple[float, ...] = (1.0,),
+    warm_start: PushLimitResult | None = None,
 ) -> PushLimitResult:
     """F_lim: the largest push (peak force, N) of this shape that some admissible control survives.
 
@@ -516,6 +564,13 @@ def push_limit(
             keeps RK4 accurate, see :mod:`toolbox.viability.ocp`).
         recovery_guess: a :class:`~toolbox.viability.ViabilityResult` whose recovery seeds the initial
             guess; default: the rest-start limit ψ̇_max(ψ = 0) at ``base_velocity`` (one more solve).
+        force_scales: one IPOPT start per entry, its guess's push force that many times the impulse
+            estimate of :func:`_guess` (each in [0.1, 10]); the result is the largest certified force
+            of the starts (a local optimum of one start is a lower bound only), its ``starts`` lists
+            every start's force and status, ``solve_time_s`` is their sum.
+        warm_start: a solved push limit of the same push shape and interval counts (e.g. the same push
+            from standing) whose solution, its base motion shifted to ``base_velocity``, is one more
+            start (``force_scale`` None in ``starts``).
 
     Returns:
         :class:`PushLimitResult`; a solver failure is ``status='failed'``, never an exception. Bad
@@ -532,6 +587,12 @@ def push_limit(
         raise ConfigError(f"push_intervals must be an integer in [2, 2000], got {push_intervals!r}")
     if not (math.isfinite(recovery_time_max) and 0.1 <= recovery_time_max <= 60.0):
         raise ConfigError(f"recovery_time_max must be in [0.1, 60] s, got {recovery_time_max!r}")
+    scales = tuple(force_scales)
+    if not all(isinstance(k, int | float) and 0.1 <= k <= 10.0 for k in scales):
+        raise ConfigError(f"force_scales must be numbers in [0.1, 10], got {scales!r}")
+    if not scales and warm_start is None:
+        raise ConfigError("force_scales must not be empty without a warm_start (no start to solve)")
+    force_scales = tuple(float(k) for k in scales)
     N0, N2 = liftoff_intervals, intervals
     N = N0 + N1 + N2
     d = robot.axis(axis).d
@@ -558,7 +619,7 @@ def push_limit(
     lbg = np.r_[np.zeros(8 * N), np.full(n_cop, -inf), np.zeros(N1 + N2), np.full(N, -vmax)]
     ubg = np.r_[np.zeros(8 * N), np.zeros(n_cop), np.full(N1 + N2, inf), np.full(N, vmax)]
 
-    if recovery_guess is None:
+    if recovery_guess is None and (force_scales or warm_start is None or not warm_start.ok):
         recovery_guess = max_recoverable_rate(
             robot,
             axis,
@@ -568,10 +629,51 @@ def push_limit(
             intervals=N2,
             touchdown_time_bounds=(0.3, recovery_time_max),
         )
-    w0, _ = _guess(robot, axis, limits, prob, x0, duration, height, gain, profile, recovery_guess)
-    w0 = np.clip(w0, lbx, ubx)
-    p = [duration, height, gain]
+    common = (robot, axis, prob, x0, duration, height, gain, profile, lbx, ubx, lbg, ubg)
+    def guess(k: float) -> np.ndarray:
+        return _guess(robot, axis, limits, prob, x0, duration, height, 1.0, profile, recovery_guess, k)[0]
 
+    guesses: list[tuple[float | None, np.ndarray]] = [(k, guess(k)) for k in force_scales]
+    warm = None if warm_start is None else _warm_guess(prob, warm_start, x0)
+    if warm is not None:
+        guesses.append((None, warm))
+    elif not guesses:  # the warm start is unusable: the default start instead
+        guesses.append((1.0, guess(1.0)))
+    results = [_solve_start(*common, w0) for _, w0 in guesses]
+    good = [r for r in results if r.ok]
+    best = max(good, key=lambda r: r.force_max) if good else results[0]
+    starts = tuple(
+        {"force_scale": k, "force": r.force_max, "status": r.status, "iterations": r.iterations}
+        for (k, _), r in zip(guesses, results, strict=True)
+    )
+    return _replace(best, starts=starts, solve_time_s=sum(r.solve_time_s for r in results))
+
+
+def _solve_start(
+    robot: Robot,
+    axis: str,
+    prob: _PushProblem,
+    x0: np.ndarray,
+    duration: float,
+    height: float,
+    gain: float,
+    profile: str,
+    lbx: np.ndarray,
+    ubx: np.ndarray,
+    lbg: np.ndarray,
+    ubg: np.ndarray,
+    w0: np.ndarray,
+) -> PushLimitResult:
+    """One IPOPT solve of the push-limit NLP from the initial point ``w0`` (:func:`_guess` or
+    :func:`_warm_guess`), and its certification. The NLP is posed for the force along the tilt direction
+    (its parameter ``gain`` is 1): a push of gain g < 1 is the same problem, F_lim = F_along / g."""
+    N0, N1, N2 = prob.N0, prob.N1, prob.N2
+    N, nx = N0 + N1 + N2, prob.nx
+    d = robot.axis(axis).d
+    e_back = back_extent(robot, axis)
+    P = robot.params
+    w0 = np.clip(w0, lbx, ubx)
+    p = [duration, height, 1.0]
     t0 = time.perf_counter()
     sol = prob.solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     solve_time = time.perf_counter() - t0
@@ -585,7 +687,8 @@ def push_limit(
     w = np.nan_to_num(w)
     Xs = w[:nx].reshape(N + 1, 8)
     Us = U_SCALE * w[nx : nx + 2 * N].reshape(N, 2)
-    F = F_SCALE * float(w[nx + 2 * N])
+    F_along = F_SCALE * float(w[nx + 2 * N])
+    F = F_along / gain
     lam = float(w[nx + 2 * N + 1])
     h2 = H_SCALE * float(w[-1])
     h0, h1 = lam * duration / N0, (1 - lam) * duration / N1
@@ -600,7 +703,7 @@ def push_limit(
         "ramp": lambda s: s,
         "half_sine": lambda s: np.sin(np.pi * s),
     }
-    fx[in_push] = gain * F * prof[profile](np.clip(t[in_push] / duration, 0.0, 1.0))
+    fx[in_push] = F_along * prof[profile](np.clip(t[in_push] / duration, 0.0, 1.0))
     Uext = np.vstack([Us, Us[-1:]])
     dyn = f.map(N + 1)(Xs.T, Uext.T, fx[None, :], height * fx[None, :])
     normal = np.asarray(dyn[1]).ravel()
@@ -616,14 +719,14 @@ def push_limit(
     ie = N0 + N1
     result = PushLimitResult(
         force_max=F,
-        force_along=gain * F,
+        force_along=F_along,
         status=status,
         axis=axis,
         duration=duration,
         height=height,
         profile=profile,
         gain=gain,
-        base_velocity=base_velocity,
+        base_velocity=float(x0[3]),
         liftoff_time=lam * duration,
         push_end={name: float(Xs[ie, i]) for i, name in enumerate(STATE_NAMES)},
         touchdown_time=N2 * h2,
@@ -650,6 +753,8 @@ def push_limit(
     if not (math.isfinite(residual) and residual <= CERTIFY_TOLERANCE):
         status = "failed"
     return _replace(result, status=status, certification_residual=min(residual, 1e300), cop_excess=excess)
+
+
 
 
 def _replace(result: PushLimitResult, **kw) -> PushLimitResult:
