@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from toolbox.control.impact import (
     ExactRotationImpactEstimator,
@@ -26,18 +27,70 @@ from toolbox.export.prepare import MpcExport, PreparedExport
 from toolbox.export.templating import c_double, render
 from toolbox.model.config import AXIS_NAMES
 from toolbox.mpc.solve_mpc import Mpc
+from toolbox.mpc.state import PARAMETER_LAYOUT
 from toolbox.qp import sqp
 
 _SZ_RE = re.compile(r"#define (\w+)_SZ_(ARG|RES|IW|W) (\d+)")
 _DAQP_MEM_RE = re.compile(r"static struct casadi_daqp_data (casadi_f\d+_mem)\[")
 
 
+_MTIMES_DENSE_LOOP = """  } else {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<nrow_x; ++j) {
+        for (k=0; k<ncol_x; ++k) {
+          z[j + i*nrow_x] += x[j + k*nrow_x] * y[k + i*ncol_x];
+        }
+      }
+    }
+  }
+}"""
+"""CasADi's ``casadi_mtimes_dense`` (z += x y, all column-major), not transposed: each z[j] accumulated
+over k in a chain through memory (one load, add and store per product)."""
+
+_MTIMES_DENSE_FAST = """  } else {
+    /* (toolbox export) the loops over j and k swapped: each z[j + i*nrow_x] still gets its products
+     * added in the order k = 0, 1, ..., so the numbers are the same, but the inner loop runs down a
+     * column of x (contiguous, independent rows) instead of one memory-carried chain per z[j]. */
+    for (i=0; i<ncol_y; ++i) {
+      for (k=0; k<ncol_x; ++k) {
+        const casadi_real yk = y[k + i*ncol_x];
+        const casadi_real* xk = x + k*nrow_x;
+        casadi_real* zi = z + i*nrow_x;
+        for (j=0; j<nrow_x; ++j) {
+          zi[j] += xk[j] * yk;
+        }
+      }
+    }
+  }
+}"""
+
+
+def _speed_up_helpers(c_file: Path) -> None:
+    """Replace the non-transposed loop of CasADi's ``casadi_mtimes_dense`` in a generated file by the
+    same products and sums in a faster loop order (:data:`_MTIMES_DENSE_FAST`: the order of the terms of
+    every output element is kept, so the results are bit for bit the same). The CasADi-generated QPs use
+    it for x = x_from_z z (n_x² products: 20736 in a 144-variable soft QP) and for a dense A z.
+
+    The loop order is only valid if z overlaps neither x nor y: CasADi's generated ``mac`` writes its
+    own work vector, initialised from its third argument, never one of its factors.
+    Raises RuntimeError if the file has the helper with a body other than the one replaced (another
+    CasADi version: check the new body, then update the two texts)."""
+    text = c_file.read_text()
+    if "void casadi_mtimes_dense(" not in text:
+        return
+    if text.count(_MTIMES_DENSE_LOOP) != 1:
+        raise RuntimeError(f"{c_file.name}: casadi_mtimes_dense is not the body this export replaces")
+    c_file.write_text(text.replace(_MTIMES_DENSE_LOOP, _MTIMES_DENSE_FAST))
+
+
 def _generate(functions: list[ca.Function], name: str, folder: Path) -> tuple[Path, Path]:
-    """One CasADi CodeGenerator for ``functions`` into ``folder/name.c`` and ``name.h``."""
+    """One CasADi CodeGenerator for ``functions`` into ``folder/name.c`` and ``name.h`` (with
+    :func:`_speed_up_helpers`)."""
     cg = ca.CodeGenerator(name, {"with_header": True})
     for f in functions:
         cg.add(f)
     cg.generate(str(folder) + os.sep)
+    _speed_up_helpers(folder / f"{name}.c")
     return folder / f"{name}.c", folder / f"{name}.h"
 
 
@@ -125,6 +178,22 @@ def _jerk_offsets(mpc: Mpc, name: str) -> tuple[int, int]:
     return sl.start, -1
 
 
+SNAPSHOT_WARM_ROOM = 16
+"""Constraints beyond a QP's equality rows that the snapshot of its activation can hold (the
+inequalities a warm start activates with them); see ``activate`` in ``templates/daqp.c.in``."""
+
+
+def _parameter_name(i: int) -> str:
+    """The name of entry ``i`` of the MPC parameter vector (:data:`toolbox.mpc.state.PARAMETER_LAYOUT`),
+    e.g. 'yaw' or 'c[3]'."""
+    k = 0
+    for name, n in PARAMETER_LAYOUT.items():
+        if i < k + n:
+            return name if n == 1 else f"{name}[{i - k}]"
+        k += n
+    raise IndexError(f"parameter index {i} beyond the layout's {k}")
+
+
 def _generate_daqp_qp(
     prep: PreparedExport,
     e: MpcExport,
@@ -145,14 +214,17 @@ def _generate_daqp_qp(
     entry = f"{P}_casadi_{e.tag}_{kind}"
     name = f"{P}_qp_{e.tag}_{kind}"
     split = split_qp(qp, prep.controller_config.solver)
-    _, h_file = _generate([split.data, split.post], name, gen)
+    functions = (split.a_data, split.rest, split.post)
+    _, h_file = _generate(list(functions), name, gen)
     generated = _sizes(h_file)
     sizes.update(generated)
     n, na = split.n_x, split.n_a
     sp = split.a_sparsity
-    work = max(generated[f.name()]["W"] for f in (split.data, split.post))
-    # the data outputs and z live in ws->w after the Functions' own work vector
-    sizes[f"{entry}_buffers"] = {"W": work + 4 * n + 2 * na + sp.nnz()}
+    work = max(generated[f.name()]["W"] for f in functions)
+    # the data outputs but A (kept in the QP's static array) and z live in ws->w after the Functions'
+    # own work vector
+    sizes[f"{entry}_buffers"] = {"W": work + 4 * n + 2 * na}
+    key = split.a_params
     s = split.settings
     iter_limit = int(s["iter_limit"])
     h = split.H.ravel(order="F")
@@ -167,6 +239,22 @@ def _generate_daqp_qp(
             qp_name=qp.name,
             composed_name=composed.name(),
             data_name=split.data.name(),
+            a_name=split.a_data.name(),
+            rest_name=split.rest.name(),
+            a_params_doc=(
+                "A depends on "
+                + ", ".join(f"p[{i}] ({_parameter_name(i)})" for i in key)
+                + " only: it is evaluated again, and DAQP's LDP matrix formed again from it, only when"
+                "\n *      they change (bit for bit)"
+                if key
+                else "A is a constant: it is evaluated, and DAQP's LDP matrix formed from it, at the first"
+                "\n *      solve only"
+            ),
+            n_key=len(key),
+            # the equality rows, and room for a warm start's seeds (an activation with more is not kept)
+            snap_cap=int(np.sum(qp.is_equality)) + SNAPSHOT_WARM_ROOM if np.any(qp.is_equality) else 0,
+            n_key_alloc=max(len(key), 1),
+            a_key_index=", ".join(str(i) for i in key) or "0",
             post_name=split.post.name(),
             gen=name,
             n=n,

@@ -8,6 +8,12 @@ variables, the outputs and the feasibility check. The conic's generated code re-
 either side of the conic (:func:`split_qp`) and calls DAQP itself on a persistent, statically allocated
 workspace (``templates/daqp.c.in``), with the settings and the data layout that CasADi's DAQP interface
 uses, so that the numbers are the same.
+
+The QP data Function is generated a second time as two Functions of the same expressions (so the same
+floating-point operations): ``a_data``, the nonzeros of A, and ``rest``, the other data. A depends on
+few parameters (:attr:`SplitQp.a_params`: the yaw and the yaw rate of the three-wheel MPCs, none of the
+tilt MPCs'), and the C recomputes it, and DAQP's LDP matrix built from it, only when one of those changes
+bit for bit (``a_data`` is ~75 % of the QP data's operations in the no-tilt and landing QPs).
 """
 
 from __future__ import annotations
@@ -23,6 +29,8 @@ from toolbox.qp.definition import CondensedQp
 
 DATA_OUTPUTS = ("g", "a", "lba", "uba", "lbx", "ubx")
 """The outputs of the QP data Function, in the order of CasADi's ``conic`` inputs used here."""
+REST_OUTPUTS = ("g", "lba", "uba", "lbx", "ubx")
+"""The outputs of :attr:`SplitQp.rest`: the QP data without A."""
 
 
 @dataclass
@@ -34,6 +42,10 @@ class SplitQp:
         data: ``p → (g, a, lba, uba, lbx, ubx)``: the QP's own data Function (``CondensedQp.qp_data``,
             the very object the composed Function calls);
             ``a`` holds the nonzeros of A (column-major, :attr:`a_sparsity`).
+        a_data: ``p → a``: the nonzeros of A, the same expressions as ``data``'s ``a`` output.
+        rest: ``p → (g, lba, uba, lbx, ubx)``: ``data``'s other outputs, the same expressions.
+        a_params: the indices of the parameters A depends on (structurally), increasing; A is a
+            constant when empty.
         post: ``(z, p, a, lba, uba, lbx, ubx) → (x, traj, violation)``: what the composed Function does
             with DAQP's solution z (x = x_from_z z, the outputs, the largest bound violation).
         H: the constant dense Hessian (n_x × n_x).
@@ -44,6 +56,9 @@ class SplitQp:
 
     name: str
     data: ca.Function
+    a_data: ca.Function
+    rest: ca.Function
+    a_params: tuple[int, ...]
     post: ca.Function
     H: np.ndarray
     a_sparsity: ca.Sparsity
@@ -92,7 +107,23 @@ def split_qp(qp: CondensedQp, cfg: SolverConfig, name: str | None = None) -> Spl
     )
     H = np.asarray(qp.H, dtype=float).reshape(qp.n_x, qp.n_x)
     settings = dict(conic_options("daqp", cfg)["daqp"])
-    return SplitQp(qp.name, data, post, H, a_sp, settings)
+    a_data, rest, a_params = _split_data(data, base)
+    return SplitQp(qp.name, data, a_data, rest, a_params, post, H, a_sp, settings)
+
+
+def _split_data(data: ca.Function, base: str) -> tuple[ca.Function, ca.Function, tuple[int, ...]]:
+    """``data`` as two Functions of its own expressions: ``p → a`` and ``p → (g, lba, uba, lbx, ubx)``,
+    and the parameters ``a`` depends on. The expressions are ``data``'s, evaluated symbolically on an
+    SX parameter (``data`` is an SX Function of the condensed QP: its operations are kept one for one)."""
+    if not data.is_a("SXFunction"):
+        raise RuntimeError(f"{data.name()}: the QP data Function is not an SX Function")
+    ps = ca.SX.sym("p", data.sparsity_in(0))
+    out = data(ps)
+    a = out[1]
+    a_params = tuple(i for i in range(ps.numel()) if ca.depends_on(a, ps[i]))
+    a_data = ca.Function(f"{base}_qp_a", [ps], [a], ["p"], ["a"])
+    rest = ca.Function(f"{base}_qp_rest", [ps], [out[0], *out[2:]], ["p"], list(REST_OUTPUTS))
+    return a_data, rest, a_params
 
 
 def solve_split(split: SplitQp, p: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None, float, dict]:

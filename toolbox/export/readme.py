@@ -297,7 +297,13 @@ LDP with `update_ldp` and `setup_daqp_ldp`'s mask, activates the equality constr
 DAQP's defaults) and its layout (sense 5 on equal bounds, A densified row-major, bounds [simple;
 general]). These are DAQP's own floating-point operations in the same order: the numbers are
 bit-identical to the Python backend's (`--verify`). The dense A is one array shared by all QPs
-(`{P}_daqp_A`); the rest is per QP. `make check-alloc [STATES=file.csv]` replays recorded states
+(`{P}_daqp_A`); the rest is per QP. A QP's data is generated as two Functions of the QP data's own
+expressions: A (nonzeros kept in the QP's static array) and the rest (g and the bounds, every step). A
+depends on few parameters (the yaw and the yaw rate of the no-tilt and landing QPs, none of the tilt
+QPs'); it is evaluated again, and DAQP's LDP matrix (M, its row scaling, RinvD) formed again from it,
+only when one of them changes bit for bit (`{P}_daqp_a_stale`), so a step at a constant yaw skips
+about three quarters of the QP data's operations and DAQP's O(n·m) factorisation.
+`make check-alloc [STATES=file.csv]` replays recorded states
 (default `example/states.csv`) through `build/bench_alloc` (GNU ld `--wrap` of the four calls, counted
 inside the step only) and fails unless there were none. A nonlinear tilt MPC's SQP Functions still call
 DAQP through CasADi's interface, and allocate at each QP solve (`make check-alloc` fails for them).
@@ -315,8 +321,9 @@ numbers are no longer bit-identical to Python's. `{P}_qp_iterations_total()` cou
 
 ## Re-entrancy
 
-The QPs' DAQP workspaces are file-scope statics: run at most one `{P}_step()` at a time per process;
-several workspaces stepped one after the other are fine (with `WARM_START=1` they share the seeds).
+The QPs' DAQP workspaces and their A are file-scope statics: run at most one `{P}_step()` at a time per
+process; several workspaces stepped one after the other are fine (they share the kept A, a function of
+the parameters only; with `WARM_START=1` they share the seeds).
 
 ## Verification
 
