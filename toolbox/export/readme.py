@@ -302,7 +302,11 @@ expressions: A (nonzeros kept in the QP's static array) and the rest (g and the 
 depends on few parameters (the yaw and the yaw rate of the no-tilt and landing QPs, none of the tilt
 QPs'); it is evaluated again, and DAQP's LDP matrix (M, its row scaling, RinvD) formed again from it,
 only when one of them changes bit for bit (`{P}_daqp_a_stale`), so a step at a constant yaw skips
-about three quarters of the QP data's operations and DAQP's O(n·m) factorisation.
+about three quarters of the QP data's operations and DAQP's O(n·m) factorisation. While the LDP is
+kept and the sense DAQP is given repeats, the state DAQP's activation of the equality constraints
+leaves (an LDL' of their rows of M: 32 in a landing QP) is copied back from a snapshot instead of
+computed again (`activate` in `src/{P}_daqp.c`). CasADi's `casadi_mtimes_dense` helper in `gen/` runs
+its loops in another order that adds the products of each element in the same order (same numbers).
 `make check-alloc [STATES=file.csv]` replays recorded states
 (default `example/states.csv`) through `build/bench_alloc` (GNU ld `--wrap` of the four calls, counted
 inside the step only) and fails unless there were none. A nonlinear tilt MPC's SQP Functions still call
