@@ -225,6 +225,10 @@ def _generate_daqp_qp(
     # own work vector
     sizes[f"{entry}_buffers"] = {"W": work + 4 * n + 2 * na}
     key = split.a_params
+    # the snapshot of the activation: the equality rows and room for a warm start's seeds (an activation
+    # with more is not kept); at most n, as DAQP's WS, lam, L, D and zldl hold n + 1 at most
+    n_eq = int(np.sum(qp.is_equality))
+    snap_cap = min(n_eq + SNAPSHOT_WARM_ROOM, n) if n_eq > 0 else 0
     s = split.settings
     iter_limit = int(s["iter_limit"])
     h = split.H.ravel(order="F")
@@ -251,8 +255,7 @@ def _generate_daqp_qp(
                 "\n *      solve only"
             ),
             n_key=len(key),
-            # the equality rows, and room for a warm start's seeds (an activation with more is not kept)
-            snap_cap=int(np.sum(qp.is_equality)) + SNAPSHOT_WARM_ROOM if np.any(qp.is_equality) else 0,
+            snap_cap=snap_cap,
             n_key_alloc=max(len(key), 1),
             a_key_index=", ".join(str(i) for i in key) or "0",
             post_name=split.post.name(),
