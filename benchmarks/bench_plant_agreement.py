@@ -31,6 +31,8 @@ PyBullet, and prints per model the share of pushes with PyBullet's outcome and, 
 of ψ_max within 20 % (the issue's targets: 90 % and within 20 %), then the disagreeing pushes.
 A model ``MODEL+yield`` (e.g. ``rigid+yield``) is the model with the leg joints' effort limits
 (``upper_body_joints: effort_limited``: the upper body yields as a pendulum when a hip or knee saturates);
+``+wheels`` (e.g. ``rigid+yield+wheels``) adds the wheels' velocity loop with its force caps and the
+traction limit μN (``base_drive: wheel_loop``: the base yields to the pushes as on PyBullet);
 ``--reduced-options`` adds ReducedPlantConfig fields to every reduced column.
 ``--pybullet-options`` passes PybulletPlantConfig fields to the PyBullet column (the
 ``plant: {pybullet: ...}`` section of the runs' scenario), to switch one effect at a time there.
@@ -54,6 +56,7 @@ from toolbox.experiments.scenario import mpcs_for, parse_scenario  # noqa: E402
 
 MODELS = ("ideal", "inertia", "axle", "rigid")
 YIELD_SUFFIX = "+yield"  # e.g. 'rigid+yield': the model with upper_body_joints: effort_limited
+WHEELS_SUFFIX = "+wheels"  # e.g. 'rigid+yield+wheels': and with base_drive: wheel_loop
 START = 0.2  # s
 PUSHES = {  # name: (duration s, height m, profile, force N or None for the bisection)
     "limit": (0.05, 0.9, "constant", None),
@@ -70,13 +73,22 @@ REDUCED_OPTIONS: dict = {}
 
 
 def reduced_options(name: str) -> dict:
-    """ReducedPlantConfig fields of a reduced-plant column: ``MODEL`` or ``MODEL+yield`` (the leg joints'
-    effort limits, ``upper_body_joints: effort_limited``), plus ``--reduced-options``."""
-    base = name.removesuffix(YIELD_SUFFIX)
+    """ReducedPlantConfig fields of a reduced-plant column: ``MODEL`` with optional suffixes ``+yield``
+    (the leg joints' effort limits, ``upper_body_joints: effort_limited``) and ``+wheels`` (the wheels'
+    velocity loop, ``base_drive: wheel_loop``), plus ``--reduced-options``."""
+    base, *suffixes = name.split("+")
     out = {"model": base, **REDUCED_OPTIONS}
-    if name.endswith(YIELD_SUFFIX):
+    if YIELD_SUFFIX[1:] in suffixes:
         out["upper_body_joints"] = "effort_limited"
+    if WHEELS_SUFFIX[1:] in suffixes:
+        out["base_drive"] = "wheel_loop"
     return out
+
+
+def model_base(name: str) -> str | None:
+    """The model of a column name ``MODEL[+yield][+wheels]``, or None if a suffix is unknown."""
+    base, *suffixes = name.split("+")
+    return base if set(suffixes) <= {YIELD_SUFFIX[1:], WHEELS_SUFFIX[1:]} else None
 
 
 def run(row: str, force: float, backend: str, model: str | None, run_time: float) -> dict:
@@ -262,7 +274,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--models",
         default=",".join(MODELS),
-        help="reduced-plant models, comma-separated, each optionally with '+yield' (joints' effort limits)",
+        help="reduced-plant models, comma-separated, each optionally with '+yield' (joints' effort limits) "
+        "and '+wheels' (the wheels' velocity loop)",
     )
     ap.add_argument(
         "--reduced-options",
@@ -291,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rows = [r for r in args.rows.split(",") if r]
     models = [m for m in args.models.split(",") if m]
-    bases = [m.removesuffix(YIELD_SUFFIX) for m in models]
+    bases = [model_base(m) for m in models]
     for name, allowed, given in (("--rows", PUSHES, rows), ("--models", MODELS, bases)):
         bad = [x for x in given if x not in allowed]
         if bad:

@@ -52,6 +52,7 @@ import casadi as ca
 import numpy as np
 from pydantic import Field, StrictBool, model_validator
 
+from toolbox.exceptions import ConfigError
 from toolbox.model.config import AXIS_NAMES
 from toolbox.model.equations import (
     cop_general_with_push,
@@ -65,6 +66,8 @@ from toolbox.model.joint_yield import (
     joint_torque_needed,
     joint_yield_parameters,
 )
+from toolbox.model.kinematics import base_geometry
+from toolbox.model.link_table import DEFAULT_LINKS_PATH, load_link_table
 from toolbox.model.rigid_tilt import (
     RigidBodyParameters,
     rigid_body_parameters,
@@ -74,6 +77,7 @@ from toolbox.model.rigid_tilt import (
 from toolbox.model.robot import Robot
 from toolbox.model.strict import FiniteFloat, StrictOptions
 from toolbox.plants.base import Command, PlantState, Push
+from toolbox.plants.pybullet.options import PybulletPlantConfig
 
 # Layout of the integrator state x (world frame, SI).
 _B, _V, _O, _OREF, _YAW, _PSI, _PSID = slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8), 8, 9, 10
@@ -88,9 +92,27 @@ _NCMD = 5
 _DIAG_BDD, _DIAG_CDD, _DIAG_PSIDD, _DIAG_COP, _DIAG_FZ = slice(0, 2), slice(2, 4), 4, slice(5, 7), 7
 _DIAG_EXCESS = slice(8, 11)
 _NDIAG = 11
-# Layout of the sub-step parameters: command, then (F, G) at the start, middle and end, then dt.
+# Layout of the sub-step parameters: command, then (F, G) at the start, middle and end, then dt; with
+# ``base_drive: wheel_loop`` then the wheels' velocity set-point v_sp (world, 2) at the start, middle
+# and end and the wheels' normal forces (3, N, robot wheel order) held over the sub-step.
 _NPRM = _NCMD + 18 + 1
+_NWHEEL_PRM = 9
+# With ``base_drive: wheel_loop`` the diagnostics end with each wheel's normal force (3, N) and traction
+# force along its rolling direction (3, N).
+_DIAG_WHEEL_N, _DIAG_WHEEL_F = slice(_NDIAG, _NDIAG + 3), slice(_NDIAG + 3, _NDIAG + 6)
 
+
+_PYBULLET = {
+    name: PybulletPlantConfig.model_fields[name].default
+    for name in (
+        "wheel_velocity_gain",
+        "wheel_position_gain",
+        "wheel_torque_limit",
+        "wheel_velocity_limit",
+        "friction",
+    )
+}
+"""The PyBullet plant's wheel parameters: the defaults of ``base_drive: wheel_loop``."""
 
 MAX_SLOPE_ANGLE = math.radians(20.0)
 """The steepest ground plane a plant takes, rad (20°)."""
@@ -154,6 +176,28 @@ class ReducedPlantConfig(StrictOptions):
             (0, 1000] (the PyBullet plant's option of the same name).
         yield_joints: the joints that may yield, among HipPitch, KneePitch (forward) and HipRoll (left);
             along a direction with several, the one of the largest |τ| / τ_max yields.
+        base_drive: how the wheels move the base:
+
+            * ``'ideal'`` (default): the base bar motion is imposed, ``b̄̈ = clip((v_cmd − ḃ̄)/τ_b, ±a_max)``
+              whatever the push (today's plant);
+            * ``'wheel_loop'``: the wheels as the PyBullet plant drives them
+              (:mod:`toolbox.plants.pybullet.wheels`): the base is a mass moved by the wheels' ground
+              forces, the pushes and the tilt reaction (the whole robot's horizontal momentum
+              ``m_b a_b + m_c a_c = Σ f_i r_i + F``, solved with ψ̈ and the joints' yield). Each wheel i
+              (rolling direction r_i of the link table, world) runs a PI velocity loop on the rolling
+              speed of its contact point (``ḃ̄ − r ψ̇ n`` with the axle pivot), ``f_i = k_p e_i +
+              k_i ∫e_i``, ``e_i = r_i · v_sp − speed_i`` (``|r_i · v_sp| ≤ wheel_velocity_limit · r``),
+              capped by the grip ``friction · N_i`` (N_i the wheel's normal force from the CoP, held over
+              a sub-step as PyBullet holds it over a physics step) and by the motor
+              ``wheel_torque_limit / r``, anti-windup by back-calculation; the set-point ``v_sp`` slews
+              to ``v_cmd`` at ±a_max per world axis (PyBullet's ``clamp_base_acceleration``). Three more
+              states (the wheels' integrals, m). ``base_velocity_time_constant`` is then unused.
+        wheel_velocity_gain: k_p, N/(m/s), in (0, 1e6] (default the PyBullet plant's).
+        wheel_position_gain: k_i, N/m, in [0, 1e7] (default the PyBullet plant's).
+        wheel_torque_limit: wheel motor torque, N·m, in (0, 1000] (default the PyBullet plant's): the force
+            at the contact is capped at torque / r (r the link table's wheel radius).
+        wheel_velocity_limit: wheel speed, rad/s, in (0, 1000] (default the PyBullet plant's).
+        friction: μ of the wheels' grip, |f_i| ≤ μ N_i, in (0, 10] (default the PyBullet plant's).
     """
 
     base_velocity_time_constant: FiniteFloat = Field(default=0.02, gt=0.0, le=1.0)
@@ -170,6 +214,17 @@ class ReducedPlantConfig(StrictOptions):
     yield_joints: tuple[Literal["HipPitch", "KneePitch", "HipRoll"], ...] = Field(
         default=("HipPitch", "KneePitch", "HipRoll"), min_length=1
     )
+    base_drive: Literal["ideal", "wheel_loop"] = "ideal"
+    wheel_velocity_gain: FiniteFloat = Field(default=_PYBULLET["wheel_velocity_gain"], gt=0.0, le=1e6)
+    wheel_position_gain: FiniteFloat = Field(default=_PYBULLET["wheel_position_gain"], ge=0.0, le=1e7)
+    wheel_torque_limit: FiniteFloat = Field(default=_PYBULLET["wheel_torque_limit"], gt=0.0, le=1000.0)
+    wheel_velocity_limit: FiniteFloat = Field(default=_PYBULLET["wheel_velocity_limit"], gt=0.0, le=1000.0)
+    friction: FiniteFloat = Field(default=_PYBULLET["friction"], gt=0.0, le=10.0)
+
+    @property
+    def wheel_loop(self) -> bool:
+        """True if the wheels' velocity loop drives the base ('wheel_loop')."""
+        return self.base_drive == "wheel_loop"
 
     @property
     def joints_yield(self) -> bool:
@@ -329,7 +384,14 @@ class ReducedPlant:
         downhill = np.array([math.cos(beta), math.sin(beta), 0.0])
         self._slope_force = P.total_mass * g * math.sin(alpha) * downhill  # N, slope frame
         self._slope_height_moment = z_com * self._slope_force
-        self._nx = _NX_YIELD if self.config.joints_yield else _NX
+        nx = _NX_YIELD if self.config.joints_yield else _NX
+        self._nx = nx + (3 if self.config.wheel_loop else 0)
+        self._iw = slice(nx, nx + 3)  # the wheels' integrals with 'wheel_loop'
+        self._nprm = _NPRM + (_NWHEEL_PRM if self.config.wheel_loop else 0)
+        self._ndiag = _NDIAG + (6 if self.config.wheel_loop else 0)
+        if self.config.wheel_loop:
+            self._wheel_names = list(robot.wheel_positions)
+            self._rolling, self._wheel_radius = self._wheel_geometry()
         key = (robot.config.model_dump_json(), self.config.model_dump_json())
         if key not in _FUNCTIONS:  # pure Functions of the robot and the options: built once a process
             if len(_FUNCTIONS) >= _FUNCTIONS_KEPT:
@@ -382,6 +444,7 @@ class ReducedPlant:
         x = ca.SX.sym("x", self._nx)
         cmd = ca.SX.sym("cmd", _NCMD)
         F, G = ca.SX.sym("F", 3), ca.SX.sym("G", 3)
+        W = ca.SX.sym("W", 5 if cfg.wheel_loop else 0)  # v_sp (2), the wheels' normal forces (3)
 
         v_cmd, yaw_rate, ub_vel = cmd[0:2], cmd[2], cmd[3:5]
         if cfg.clamp_base_velocity:
@@ -414,12 +477,28 @@ class ReducedPlant:
 
         step_functions: dict[str | None, ca.Function] = {}
         diag_functions: dict[str | None, ca.Function] = {}
+        b_dd_loop = b_dd
         for axis in (None, *AXIS_NAMES):
+            b_dd = b_dd_loop
+            if cfg.wheel_loop:  # the wheels' loop forces; b̄̈ is solved with ψ̈ from the momentum
+                wheel_force, wheel_f, wheel_speed_err = self._wheel_forces(axis, x, W)
             if cfg.joints_yield:  # the joints may yield: the upper body's yield δ is solved with ψ̈
-                psi_dd, cop, normal_force, yield_dd = self._yielding_mechanics(
-                    axis, x, b_dd, offset_dd, yaw_rate, F, G
+                psi_dd, cop, normal_force, yield_dd, b_dd = self._yielding_mechanics(
+                    axis,
+                    x,
+                    None if cfg.wheel_loop else b_dd,
+                    offset_dd,
+                    yaw_rate,
+                    F,
+                    G,
+                    wheel_force if cfg.wheel_loop else None,
                 )
                 c_dd = b_dd + offset_dd + yield_dd
+            elif cfg.wheel_loop:
+                b_dd, psi_dd, cop, normal_force = self._driven_mechanics(
+                    axis, x, offset_dd, yaw_rate, F, G, wheel_force
+                )
+                c_dd = b_dd + offset_dd
             elif axis is None:  # three wheels: constant heights, CoP anywhere on the ground
                 cop = cop_general_with_push(
                     P,
@@ -457,17 +536,33 @@ class ReducedPlant:
             if cfg.joints_yield:
                 x_dot = ca.vertcat(x_dot, x[_DELTAD], yield_dd)
             diag = ca.vertcat(b_dd, c_dd, psi_dd, cop, normal_force, excess)
-            rhs = ca.Function(f"rhs_{axis}", [x, cmd, F, G], [x_dot, diag])
+            if cfg.wheel_loop:
+                # a wheel off the ground (tilting) keeps its integral (PyBullet freezes it)
+                lifted = set() if axis is None else set(self._wheel_names) - set(self.robot.axis(axis).wheels)
+                integral_dot = ca.vertcat(
+                    *(0 if w in lifted else wheel_speed_err[i] for i, w in enumerate(self._wheel_names))
+                )
+                x_dot = ca.vertcat(x_dot, integral_dot)
+                diag = ca.vertcat(diag, self._wheel_normal_forces(axis, cop_base, normal_force), wheel_f)
+            rhs = ca.Function(f"rhs_{axis}", [x, cmd, F, G, W], [x_dot, diag])
 
-            xs, prm = ca.SX.sym("xs", self._nx), ca.SX.sym("prm", _NPRM)
+            nprm = self._nprm
+            xs, prm = ca.SX.sym("xs", self._nx), ca.SX.sym("prm", nprm)
             c_s = prm[0:_NCMD]
             F0, G0, Fm, Gm, F1, G1 = (prm[_NCMD + 3 * k : _NCMD + 3 * k + 3] for k in range(6))
             dt = prm[_NPRM - 1]
-            k1 = rhs(xs, c_s, F0, G0)[0]
-            k2 = rhs(xs + 0.5 * dt * k1, c_s, Fm, Gm)[0]
-            k3 = rhs(xs + 0.5 * dt * k2, c_s, Fm, Gm)[0]
-            k4 = rhs(xs + dt * k3, c_s, F1, G1)[0]
+            if cfg.wheel_loop:
+                n_w = prm[_NPRM + 6 : _NPRM + 9]
+                W0, Wm, W1 = (ca.vertcat(prm[_NPRM + 2 * k : _NPRM + 2 * k + 2], n_w) for k in range(3))
+            else:
+                W0 = Wm = W1 = ca.SX(0, 1)
+            k1 = rhs(xs, c_s, F0, G0, W0)[0]
+            k2 = rhs(xs + 0.5 * dt * k1, c_s, Fm, Gm, Wm)[0]
+            k3 = rhs(xs + 0.5 * dt * k2, c_s, Fm, Gm, Wm)[0]
+            k4 = rhs(xs + dt * k3, c_s, F1, G1, W1)[0]
             x_next = xs + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            if cfg.wheel_loop:
+                x_next = self._wheel_anti_windup(axis, x_next, W1)
             if cfg.clamp_upper_body_to_reach:
                 # joint limits: the offset set-point stays in the reach box of the base frame
                 cn, sn = ca.cos(x_next[_YAW]), ca.sin(x_next[_YAW])
@@ -475,13 +570,181 @@ class ReducedPlant:
                 fwd = ca.fmin(ca.fmax(cn * ref[0] + sn * ref[1], -reach_x), reach_x)
                 left = ca.fmin(ca.fmax(-sn * ref[0] + cn * ref[1], -reach_y), reach_y)
                 x_next = ca.vertcat(x_next[0:6], cn * fwd - sn * left, sn * fwd + cn * left, x_next[8:])
-            diag_next = rhs(x_next, c_s, F1, G1)[1]
+            diag_next = rhs(x_next, c_s, F1, G1, W1)[1]
             step_out = _cse(ca.vertcat(x_next, diag_next))
             step_functions[axis] = ca.Function(f"step_{axis}", [xs, prm], [step_out])
-            pd = ca.SX.sym("pd", _NCMD + 6)
-            diag_out = _cse(rhs(xs, pd[0:_NCMD], pd[_NCMD : _NCMD + 3], pd[_NCMD + 3 :])[1])
+            pd = ca.SX.sym("pd", _NCMD + 6 + W.numel())
+            diag_out = _cse(
+                rhs(xs, pd[0:_NCMD], pd[_NCMD : _NCMD + 3], pd[_NCMD + 3 : _NCMD + 6], pd[_NCMD + 6 :])[1]
+            )
             diag_functions[axis] = ca.Function(f"diag_{axis}", [xs, pd], [diag_out])
         return step_functions, diag_functions
+
+    # ------------------------------------------------------------------------------------------
+    # The wheels' velocity loop ('base_drive: wheel_loop')
+    # ------------------------------------------------------------------------------------------
+
+    def _wheel_geometry(self) -> tuple[dict[str, np.ndarray], float]:
+        """Each wheel's rolling direction (base frame, unit, 2) and the wheel radius (m), from the link
+        table as the PyBullet plant takes them.
+
+        Raises:
+            ConfigError: if the robot's wheels are not the link table's.
+        """
+        geo = base_geometry(load_link_table(DEFAULT_LINKS_PATH), "StandInit")
+        if set(geo.rolling_directions) != set(self._wheel_names):
+            raise ConfigError(
+                f"base_drive: wheel_loop needs the link table's wheels {sorted(geo.rolling_directions)}, "
+                f"the robot has {sorted(self._wheel_names)}"
+            )
+        rolling = {w: np.asarray(geo.rolling_directions[w], float) for w in self._wheel_names}
+        return rolling, float(geo.wheel_radius)
+
+    def _wheel_forces(self, axis: str | None, x: ca.SX, W: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """The wheels' ground force on the base (world, 2, N), each wheel's force along its rolling
+        direction (3, N) and each wheel's speed error e_i (3, m/s), for the state x and
+        ``W = [v_sp (2); N_i (3)]``.
+
+        The speed of wheel i is that of its contact point along r_i: ``ḃ̄`` three wheels down; tilting
+        with the axle pivot the body turns about the axle line at height r, so the contact point below
+        it moves by ``−r ψ̇ n`` (n the edge's outward normal); about the ground edge it does not move.
+        The yaw rate's part cancels in e_i (the plant's yaw rate is the commanded one).
+        """
+        cfg = self.config
+        v, yaw, psi_dot = x[_V], x[_YAW], x[_PSID]
+        v_sp, n_wheel = W[0:2], W[2:5]
+        cy, sy = ca.cos(yaw), ca.sin(yaw)
+        speed_point = v
+        if axis is not None and cfg.axle_pivot:
+            theta = yaw + self.robot.axis(axis).normal_angle
+            speed_point = v - self._wheel_radius * psi_dot * ca.vertcat(ca.cos(theta), ca.sin(theta))
+        s_max = cfg.wheel_velocity_limit * self._wheel_radius
+        cap_motor = cfg.wheel_torque_limit / self._wheel_radius
+        kp, ki = cfg.wheel_velocity_gain, cfg.wheel_position_gain
+        total, forces, errors = ca.SX.zeros(2), [], []
+        for i, name in enumerate(self._wheel_names):
+            rb = self._rolling[name]
+            r = ca.vertcat(cy * rb[0] - sy * rb[1], sy * rb[0] + cy * rb[1])
+            setpoint = ca.fmin(ca.fmax(ca.dot(r, v_sp), -s_max), s_max)
+            err = setpoint - ca.dot(r, speed_point)
+            cap = ca.fmin(cfg.friction * ca.fmax(n_wheel[i], 0), cap_motor)
+            f = ca.fmin(ca.fmax(kp * err + ki * x[self._iw][i], -cap), cap)
+            total = total + f * r
+            forces.append(f)
+            errors.append(err)
+        return total, ca.vertcat(*forces), ca.vertcat(*errors)
+
+    def _wheel_anti_windup(self, axis: str | None, x_next: ca.SX, W: ca.SX) -> ca.SX:
+        """Back-calculation anti-windup after a sub-step (the PyBullet plant's): a saturated wheel's
+        integral is set so that its unsaturated force equals the cap, ``I = (±cap − k_p e)/k_i``."""
+        cfg = self.config
+        ki = cfg.wheel_position_gain
+        if ki == 0.0:
+            return x_next
+        _, _, errors = self._wheel_forces(axis, x_next, W)
+        cap_motor = cfg.wheel_torque_limit / self._wheel_radius
+        kp = cfg.wheel_velocity_gain
+        integrals = []
+        for i in range(3):
+            cap = ca.fmin(cfg.friction * ca.fmax(W[2 + i], 0), cap_motor)
+            lo, hi = (-cap - kp * errors[i]) / ki, (cap - kp * errors[i]) / ki
+            integrals.append(ca.fmin(ca.fmax(x_next[self._iw][i], lo), hi))
+        # a wheel off the ground keeps its integral (no force, cap 0 would reset it)
+        lifted = set() if axis is None else set(self._wheel_names) - set(self.robot.axis(axis).wheels)
+        integrals = [
+            x_next[self._iw][i] if w in lifted else integrals[i] for i, w in enumerate(self._wheel_names)
+        ]
+        return ca.vertcat(x_next[: self._iw.start], *integrals, x_next[self._iw.stop :])
+
+    def _wheel_normal_forces(self, axis: str | None, cop_base: ca.SX, normal_force: ca.SX) -> ca.SX:
+        """Each wheel's normal force (3, N, robot wheel order): the vertical contact force shared by the
+        CoP's barycentric coordinates in the support triangle (three wheels) or along the edge's two
+        wheels (tilting; the lifted wheel 0), each clipped to [0, 1]."""
+        pos = [self.robot.wheel_positions[w] for w in self._wheel_names]
+        if axis is None:
+            (x1, y1), (x2, y2), (x3, y3) = pos
+            det = (y2 - y3) * (x1 - x3) + (x3 - x2) * (y1 - y3)
+            l1 = ((y2 - y3) * (cop_base[0] - x3) + (x3 - x2) * (cop_base[1] - y3)) / det
+            l2 = ((y3 - y1) * (cop_base[0] - x3) + (x1 - x3) * (cop_base[1] - y3)) / det
+            weights = [l1, l2, 1 - l1 - l2]
+        else:
+            w1, w2 = self.robot.axis(axis).wheels
+            p1, p2 = self.robot.wheel_positions[w1], self.robot.wheel_positions[w2]
+            seg = p2 - p1
+            lam = ca.dot(cop_base - ca.DM(p1), ca.DM(seg)) / float(seg @ seg)
+            share = {w1: 1 - lam, w2: lam}
+            weights = [share.get(w, ca.SX(0)) for w in self._wheel_names]
+        return ca.vertcat(*(ca.fmin(ca.fmax(wt, 0), 1) * normal_force for wt in weights))
+
+    def _body_accelerations(
+        self, axis: str, x: ca.SX, off: ca.SX, off_dot: ca.SX, yaw_rate: ca.SX, q_dd: ca.SX, psi_dd: ca.SX
+    ) -> tuple[ca.SX, ca.SX]:
+        """The world accelerations (3 each) of the base CoM and the upper-body CoM tilting about
+        ``axis`` (the rotation (3), about the axle line with the axle pivot), for the offset ``off``,
+        its rate and the accelerations ``q_dd`` (b̄̈, ö, θ̈) and ψ̈."""
+        geom = self.robot.axis(axis)
+        d_edge = float(self.robot.support_polygon.offsets[AXIS_NAMES.index(axis)])
+        P = self._params
+        qs, qds, qdds = ca.SX.sym("q", 6), ca.SX.sym("qd", 6), ca.SX.sym("qdd", 6)
+        if self.config.model == "ideal":
+            b_s, c_s, _, _ = tilt_body_points(P, d_edge, qs)
+        else:
+            b_s, c_s, _, _ = rigid_tilt_body_points(P, d_edge, self.rigid_body_parameters(axis), qs)
+        acc = ca.Function(
+            "body_accelerations",
+            [qs, qds, qdds],
+            [point_acceleration(b_s, qs, qds, qdds), point_acceleration(c_s, qs, qds, qdds)],
+        )
+        q = ca.vertcat(x[_B], off, x[_YAW] + geom.normal_angle, x[_PSI])
+        return acc(q, ca.vertcat(x[_V], off_dot, yaw_rate, x[_PSID]), ca.vertcat(q_dd, psi_dd))
+
+    def _driven_mechanics(
+        self,
+        axis: str | None,
+        x: ca.SX,
+        offset_dd: ca.SX,
+        yaw_rate: ca.SX,
+        F: ca.SX,
+        G: ca.SX,
+        wheel_force: ca.SX,
+    ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        """b̄̈ (world, 2), ψ̈, CoP and vertical contact force of one contact mode with the base moved by
+        the wheels' force (joints holding the offset): the horizontal momentum
+        ``m_b a_b + m_c a_c = f_wheels + F`` with the mode's mechanics, affine in b̄̈ (solved exactly)."""
+        P, cfg = self._params, self.config
+        b_bar, offset, offset_ref = x[_B], x[_O], x[_OREF]
+        offset_dot = (offset_ref - offset) / cfg.upper_body_time_constant
+        if axis is None:
+            b_dd = (wheel_force + F[0:2] - P.m_c * offset_dd) / P.total_mass
+            cop = cop_general_with_push(
+                P,
+                ca.vertcat(b_bar, P.l),
+                ca.vertcat(b_bar + offset, P.h),
+                ca.vertcat(b_dd, 0),
+                ca.vertcat(b_dd + offset_dd, 0),
+                ca.DM.zeros(3),
+                ca.vertcat(b_bar, 0),
+                ca.DM([0, 0, 1]),
+                F,
+                G,
+            )
+            return b_dd, ca.SX(0), cop, P.total_mass * P.g - F[2]
+        geom = self.robot.axis(axis)
+        d_edge = float(self.robot.support_polygon.offsets[AXIS_NAMES.index(axis)])
+        w = ca.SX.sym("b_dd", 2)
+        q = ca.vertcat(b_bar, offset, x[_YAW] + geom.normal_angle, x[_PSI])
+        q_dot = ca.vertcat(x[_V], offset_dot, yaw_rate, x[_PSID])
+        q_dd = ca.vertcat(w, offset_dd, 0)
+        if cfg.model == "ideal":
+            psi_dd, cop, normal_force = tilt_dynamics_exact(P, d_edge, q, q_dot, q_dd, F, G)
+        else:
+            psi_dd, cop, normal_force = rigid_tilt_dynamics_exact(
+                P, d_edge, self.rigid_body_parameters(axis), q, q_dot, q_dd, F, G
+            )
+        a_b, a_c = self._body_accelerations(axis, x, offset, offset_dot, yaw_rate, q_dd, psi_dd)
+        rows = P.m_b * a_b[0:2] + P.m_c * a_c[0:2] - wheel_force - F[0:2]
+        b_dd = _solve_affine_2(rows, w)
+        return b_dd, *(ca.substitute(e, w, b_dd) for e in (psi_dd, cop, normal_force))
 
     def joint_yield_parameters(self) -> JointYieldParameters:
         """The yielding joints (heights, effort limits) and the upper body's inertias the plant uses with
@@ -495,10 +758,23 @@ class ReducedPlant:
         return joint_yield_parameters(self.config.yield_joints, effort_scale=self.config.joint_effort_scale)
 
     def _yielding_mechanics(
-        self, axis: str | None, x: ca.SX, b_dd: ca.SX, offset_dd: ca.SX, yaw_rate: ca.SX, F: ca.SX, G: ca.SX
-    ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-        """ψ̈, CoP, normal force and the yield acceleration δ̈ (world, 2) of one contact mode with the
-        joints' effort limits (:mod:`toolbox.model.joint_yield`).
+        self,
+        axis: str | None,
+        x: ca.SX,
+        b_dd: ca.SX | None,
+        offset_dd: ca.SX,
+        yaw_rate: ca.SX,
+        F: ca.SX,
+        G: ca.SX,
+        wheel_force: ca.SX | None = None,
+    ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+        """ψ̈, CoP, normal force, the yield acceleration δ̈ (world, 2) and b̄̈ (world, 2) of one contact
+        mode with the joints' effort limits (:mod:`toolbox.model.joint_yield`).
+
+        ``b_dd`` is the imposed base acceleration, or None with ``wheel_force`` (``base_drive:
+        wheel_loop``): b̄̈ then solves the horizontal momentum ``m_b a_b + m_c a_c = f_wheels + F`` with
+        δ̈ (affine in both once each direction's joint holds or yields; that choice is made with the
+        base acceleration of the rigid robot on flat ground, ``(f_wheels + F − m_c (ö + δ̈_loop)) / M``).
 
         The mechanics (the mode's CoP and ψ̈ with the actual offset ``o + δ`` and its acceleration
         ``ö + δ̈``) is affine in δ̈. The joints' loop asks ``δ̈_loop = (−δ/τ_c − δ̇)/τ_c``; the torque each
@@ -550,22 +826,25 @@ class ReducedPlant:
                 ca.cos(psi) * normal3 - ca.sin(psi) * ca.DM([0, 0, 1])
             )
 
-        def mechanics(u: ca.SX, levers: dict[str, ca.SX]):
-            """(ψ̈, CoP, normal force, {joint: torque needed}) for the yield acceleration u (world, 2)
-            and the pendulum lever L (m) of the yield along each direction."""
+        def mechanics(u: ca.SX, levers: dict[str, ca.SX], bdd: ca.SX):
+            """(ψ̈, CoP, normal force, {joint: torque needed}, horizontal momentum rate (world, 2, N)) for
+            the yield acceleration u (world, 2), the pendulum lever L (m) of the yield along each
+            direction and the base acceleration ``bdd`` (world, 2)."""
             off_dd = offset_dd + u
             axes = {a: tilted(ca.vertcat(-e[1], e[0], 0)) for a, e in directions.items()}  # ẑ × a
             phi_dd = {a: ca.dot(u, e) / levers[a] for a, e in directions.items()}
             l_dot = sum((Y.inertia(a) * phi_dd[a] * axes[a] for a in directions), ca.DM.zeros(3))
+            momentum = None
             if axis is None:
                 foot, line = ca.vertcat(b_bar, 0), ca.DM([0, 0, 1])
-                c, c_acc = ca.vertcat(b_bar + off, P.h), ca.vertcat(b_dd + off_dd, 0)
+                c, c_acc = ca.vertcat(b_bar + off, P.h), ca.vertcat(bdd + off_dd, 0)
                 cop = cop_general_with_push(
-                    P, ca.vertcat(b_bar, P.l), c, ca.vertcat(b_dd, 0), c_acc, l_dot, foot, line, F, G
+                    P, ca.vertcat(b_bar, P.l), c, ca.vertcat(bdd, 0), c_acc, l_dot, foot, line, F, G
                 )
                 psi_dd, normal_force = ca.SX(0), P.total_mass * P.g - F[2]
+                momentum = P.m_b * bdd + P.m_c * c_acc[0:2]
             else:
-                q_dd = ca.vertcat(b_dd, off_dd, 0)
+                q_dd = ca.vertcat(bdd, off_dd, 0)
                 line = kinematics(q, q_dot, ca.DM.zeros(6))[3]
                 # the yield's L̇ as the equivalent couple of pushes on the body line: ∂ × ΔG = −L̇
                 g_total = G - ca.cross(l_dot, line)
@@ -576,6 +855,9 @@ class ReducedPlant:
                         P, d_edge, rigid, q, q_dot, q_dd, F, g_total
                     )
                 c, c_acc, foot, line = kinematics(q, q_dot, ca.vertcat(q_dd, psi_dd))
+                if wheel_force is not None:
+                    a_b = self._body_accelerations(axis, x, off, off_dot, yaw_rate, q_dd, psi_dd)[0]
+                    momentum = P.m_b * a_b[0:2] + P.m_c * c_acc[0:2]
             torques = {}
             for joint in Y.joints:
                 k = axes[joint.direction]
@@ -595,12 +877,17 @@ class ReducedPlant:
                     alpha,
                     Y.inertia(joint.direction),
                 )
-            return psi_dd, cop, normal_force, torques
+            return psi_dd, cop, normal_force, torques, momentum
 
         u_loop = (-delta / tau_c - delta_dot) / tau_c
+        if wheel_force is None:
+            b_select = b_dd
+        else:  # the base acceleration that chooses the joints' branch; the solve's b̄̈ is a symbol
+            b_select = (wheel_force + F[0:2] - P.m_c * (offset_dd + u_loop)) / P.total_mass
+            b_dd = ca.SX.sym("b_dd", 2)
         by_direction = {a: [j for j in Y.joints if j.direction == a] for a in directions}
         primary = {a: (P.h - js[0].pivot_height if js else 1.0) for a, js in by_direction.items()}
-        torques_loop = mechanics(u_loop, primary)[3]
+        torques_loop = mechanics(u_loop, primary, b_select)[3]
         yielding, limit, choice, levers = {}, {}, {}, {}
         for a, js in by_direction.items():
             if not js:
@@ -628,7 +915,7 @@ class ReducedPlant:
             limit[a] = ca.sign(torque) * effort
             choice[a], levers[a] = index, lever
         u = ca.SX.sym("u", 2)
-        torques_u = mechanics(u, levers)[3]
+        torques_u = mechanics(u, levers, b_dd)[3]
         rows = []
         for a, e in directions.items():
             hold = ca.dot(u - u_loop, e)
@@ -645,8 +932,15 @@ class ReducedPlant:
         r0 = -ca.substitute(rows, u, ca.DM.zeros(2))
         det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
         u_sol = ca.vertcat(r0[0] * A[1, 1] - A[0, 1] * r0[1], A[0, 0] * r0[1] - A[1, 0] * r0[0]) / det
-        psi_dd, cop, normal_force, _ = mechanics(u_sol, levers)
-        return psi_dd, cop, normal_force, u_sol
+        psi_dd, cop, normal_force, _, momentum = mechanics(u_sol, levers, b_dd)
+        if wheel_force is None:
+            return psi_dd, cop, normal_force, u_sol, b_dd
+        w = b_dd
+        b_dd = _solve_affine_2(momentum - wheel_force - F[0:2], w)
+        psi_dd, cop, normal_force, u_sol = (
+            ca.substitute(e, w, b_dd) for e in (psi_dd, cop, normal_force, u_sol)
+        )
+        return psi_dd, cop, normal_force, u_sol, b_dd
 
     # ------------------------------------------------------------------------------------------
     # PlantBackend interface
@@ -696,11 +990,14 @@ class ReducedPlant:
         self._axis: str | None = tilt_axis
         self._fallen = False
         self._cmd = _command_vector(Command(base_velocity=v0.copy()))
+        self._v_sp = v0.copy()  # the wheels' slew-limited velocity set-point ('wheel_loop'), world, m/s
         self._push_now = _Pushes()
-        self._diag = np.zeros(_NDIAG)
+        self._diag = np.zeros(self._ndiag)
         self.last_impact_rate = None
         self.events = []
         self._refresh_diagnostics()
+        if self.config.wheel_loop:  # the wheels' normal forces of the first diagnostics were zero
+            self._refresh_diagnostics()
         return self.truth()
 
     def step(self, command: Command, duration: float, pushes: list[Push]) -> PlantState:
@@ -723,8 +1020,15 @@ class ReducedPlant:
         n_full = int(math.floor(duration / dt_nominal + 1e-9))
         rest = duration - n_full * dt_nominal
         n_steps = n_full + (1 if rest > 1e-12 else 0)
-        prm = np.empty(_NPRM)
+        prm = np.empty(self._nprm)
         prm[0:_NCMD] = cmd
+        wheel_loop = self.config.wheel_loop
+        if wheel_loop:
+            v_target = cmd[0:2]
+            if self.config.clamp_base_velocity:
+                v_max = self.robot.limits.base_velocity
+                v_target = np.clip(v_target, -v_max, v_max)
+            a_max = self.robot.limits.base_acceleration
         for k in range(n_steps):
             last = k == n_steps - 1
             dt = rest if (last and n_steps > n_full) else dt_nominal
@@ -741,6 +1045,14 @@ class ReducedPlant:
             prm[11:14], prm[14:17] = p_mid.force + sf, p_mid.height_moment + sg
             prm[17:20], prm[20:23] = p1.force + sf, p1.height_moment + sg
             prm[23] = dt
+            if wheel_loop:  # the set-point slews at ±a_max per world axis: exact at the three RK4 stages
+                v0 = self._v_sp
+                for j, tau in enumerate((0.0, 0.5 * dt, dt)):
+                    prm[_NPRM + 2 * j : _NPRM + 2 * j + 2] = v0 + np.clip(
+                        v_target - v0, -a_max * tau, a_max * tau
+                    )
+                prm[_NPRM + 6 : _NPRM + 9] = self._diag[_DIAG_WHEEL_N]
+                self._v_sp = prm[_NPRM + 4 : _NPRM + 6].copy()
             psi_prev, psi_dot_prev = float(self._x[_PSI]), float(self._x[_PSID])
             out = self._steppers[self._axis](self._x, prm)
             self._x[:] = out[: self._nx]
@@ -769,7 +1081,7 @@ class ReducedPlant:
                 [x[1] + x[5], x[3] + offset_dot[1], diag[3]],
             ]
         )
-        if self._nx == _NX_YIELD:  # the upper body's yield beyond the commanded offset
+        if self.config.joints_yield:  # the upper body's yield beyond the commanded offset
             c[:, 0] += x[_DELTA]
             c[:, 1] += x[_DELTAD]
         if self._axis is None:
@@ -803,13 +1115,14 @@ class ReducedPlant:
         off if the CoP is outside the support triangle."""
         if self._fallen:
             return
-        pd = np.concatenate(
-            [
-                self._cmd,
-                self._push_now.force + self._slope_force,
-                self._push_now.height_moment + self._slope_height_moment,
-            ]
-        )
+        parts = [
+            self._cmd,
+            self._push_now.force + self._slope_force,
+            self._push_now.height_moment + self._slope_height_moment,
+        ]
+        if self.config.wheel_loop:  # the normal forces of the previous diagnostics
+            parts += [self._v_sp, self._diag[_DIAG_WHEEL_N]]
+        pd = np.concatenate(parts)
         self._diag[:] = self._diagnosers[self._axis](self._x, pd)
         self.contact_normal_force = float(self._diag[_DIAG_FZ])
         if self._axis is None:
@@ -856,7 +1169,9 @@ class ReducedPlant:
             self._x[_V] = 0.0
             self._x[_OREF] = self._x[_O]
             self._x[_PSID] = 0.0
-            self._x[_NX:] = 0.0 if self._nx == _NX else np.concatenate([self._x[_DELTA], np.zeros(2)])
+            if self.config.joints_yield:
+                self._x[_DELTAD] = 0.0
+            self._v_sp = np.zeros(2)
             self._diag[:] = 0.0
             self._diag[_DIAG_COP] = cop
             self.contact_normal_force = 0.0
@@ -871,6 +1186,14 @@ def _command_vector(command: Command) -> np.ndarray:
             np.asarray(command.upper_body_velocity, dtype=float).reshape(2),
         ]
     )
+
+
+def _solve_affine_2(rows: ca.SX, u: ca.SX) -> ca.SX:
+    """The root of two expressions affine in the two symbols ``u`` (Cramer's rule, symbolic)."""
+    A = ca.jacobian(rows, u)
+    r0 = -ca.substitute(rows, u, ca.DM.zeros(2))
+    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    return ca.vertcat(r0[0] * A[1, 1] - A[0, 1] * r0[1], A[0, 0] * r0[1] - A[1, 0] * r0[0]) / det
 
 
 def _cse(expr: ca.SX) -> ca.SX:
