@@ -30,7 +30,11 @@ base frame, i.e. the joint limits). The actuators are ideal force sources: pushe
 base or the upper body, they change the CoP and the tilt. With ``ReducedPlantConfig.upper_body_joints =
 'effort_limited'`` the leg joints hold the offset only within their effort limits: beyond them the upper
 body yields by δ (two more states, world, added to the offset) as a pendulum about the saturated joint
-(:mod:`toolbox.model.joint_yield`, :meth:`ReducedPlant._yielding_mechanics`).
+(:mod:`toolbox.model.joint_yield`, :meth:`ReducedPlant._yielding_mechanics`). With
+``ReducedPlantConfig.base_drive = 'wheel_loop'`` the wheels do not impose the base motion: each runs the
+PyBullet plant's PI velocity loop capped by its grip μ N_i and its motor, and the base acceleration
+solves the whole robot's horizontal momentum under these forces, the pushes and the tilt
+(:meth:`ReducedPlant._driven_mechanics`; three more states, the wheels' integrals).
 
 Integration: classical RK4 with a fixed internal step (the push force is sampled at the start, middle
 and end of each sub-step); lift-off is checked at the end of each sub-step, touchdown is located
