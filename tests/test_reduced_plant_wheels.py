@@ -13,6 +13,8 @@ the wheels' forces f_i along their rolling directions r_i (the link table's) and
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy import signal
@@ -130,3 +132,35 @@ def test_bad_wheel_options_are_one_line_errors():
     for field, value in (("friction", 0.0), ("wheel_torque_limit", -1.0), ("base_drive", "tank")):
         with pytest.raises(ValueError, match=field):
             ReducedPlantConfig(**{field: value})
+
+
+def test_tilting_base_obeys_newton_with_the_wheel_forces(robot):
+    """Tilting about the front edge under a push from behind (ideal model, ground-edge pivot): the
+    CoMs' world accelerations (equation (3) written here, central differences of the plant's trajectory)
+    satisfy ``m_b ẍ_b + m_c ẍ_c = Σ f_i r_ix + F``, f_i the wheels' reported forces."""
+    P = robot.params
+    F, z = 150.0, 0.9
+    plant = ReducedPlant(robot, ReducedPlantConfig(base_drive="wheel_loop"))
+    pushes = [Push(force=(F, 0.0, 0.0), height=z, start=0.0, duration=5.0)]
+    plant.reset()
+    plant.step(Command(), 0.08, pushes)
+    h = 0.001
+    states, forces = [plant.truth()], [plant._diag[14:17].copy()]
+    for _ in range(2):
+        states.append(plant.step(Command(), h, pushes))
+        forces.append(plant._diag[14:17].copy())
+    assert all(s.tilt_axis == "front" for s in states) and states[1].psi > 0.01
+    d = robot.axis("front").d
+    assert robot.axis("front").normal == pytest.approx((1.0, 0.0))
+
+    def world_x(s, x_bar: float, z_bar: float) -> float:
+        px = s.b[0, 0] + d
+        return px + (x_bar - px) * math.cos(s.psi) + z_bar * math.sin(s.psi)
+
+    xb = [world_x(s, s.b[0, 0], P.l) for s in states]
+    xc = [world_x(s, s.c[0, 0], P.h) for s in states]
+    acc = [(x[0] - 2 * x[1] + x[2]) / h**2 for x in (xb, xc)]
+    rolls, _ = _rolling(robot)
+    traction = sum(f * r[0] for f, r in zip(forces[1], rolls, strict=True))
+    assert abs(traction) > 10.0  # the wheels hold the base back
+    assert P.m_b * acc[0] + P.m_c * acc[1] == pytest.approx(traction + F, rel=2e-3, abs=0.2)
