@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import yaml
@@ -55,12 +56,18 @@ def test_the_calibration_controller_is_the_one_used(tmp_path):
     of a row share one calibration (one file) and run on the same force."""
     nosup = {"supervisor": {"enabled": False}}
     search = {"target": TARGET, "tolerance": TOL, "force_min": 15.0, "force_max": 70.0}
+    # recovery.yaml without its tilt_exit_push: with it the tilt MPC brakes the tilt below 0 by the end
+    # of the push up to 70 N (ψ̇_d 0.03 rad/s there) and 90 N falls, so no force gives ψ̇_d = 0.5
+    rec = yaml.safe_load(Path(RECOVERY).read_text())
+    rec["supervisor"]["tilt_exit_push"] = None
+    recovery = tmp_path / "recovery_no_exit_push.yaml"
+    recovery.write_text(yaml.safe_dump(rec))
     campaign = {
         "report": "fig8",
         "variants": {"paper": {}, "baseline": {"controller_overrides": nosup}},
         "runs": [
             {"name": "named", "calibrate": {**search, "controller": PAPER}},
-            {"name": "recovery", "calibrate": {**search, "controller": RECOVERY}},
+            {"name": "recovery", "calibrate": {**search, "controller": str(recovery)}},
             {"name": "open", "calibrate": {**search, "measure": "open_loop"}},
         ],
     }
@@ -77,7 +84,7 @@ def test_the_calibration_controller_is_the_one_used(tmp_path):
         assert a["push_force"] == b["push_force"]
         force[row] = a["calibration"]["force"]
     # independent: the push at each force, simulated with the calibration's own controller (or none)
-    for row, ctrl in (("named", PAPER), ("recovery", RECOVERY)):
+    for row, ctrl in (("named", PAPER), ("recovery", str(recovery))):
         s = parse_scenario(_at(force[row], controller=ctrl), path)
         assert run_scenario(s, mpcs=mpcs_for(s)).summary["psi_dot_d"] == pytest.approx(TARGET, abs=TOL), row
     ol = open_loop_push(parse_scenario(_at(force["open"]), path), "reduced", peak_window=0.0)
@@ -87,7 +94,7 @@ def test_the_calibration_controller_is_the_one_used(tmp_path):
     # force was not searched with the run's own controller
     assert by["recovery__paper"]["psi_dot_d"] > TARGET + 0.05
     md = (out / "report.md").read_text()
-    assert "ψ̇_d open loop (controller off)" in md and "recovery.yaml` running" in md
+    assert "ψ̇_d open loop (controller off)" in md and "recovery_no_exit_push.yaml` running" in md
 
 
 def test_calibration_key_covers_the_calibration_controllers_content(tmp_path):
