@@ -16,13 +16,13 @@ campaign:
   variants:
     recovery: {}                                                  # as shipped
     no_disturbance:                                               # the MPC plans as if the push had ended
-      controller_overrides: {tilt: {disturbance: null}}
+      controller_overrides: {tilt: {disturbance: null}, supervisor: {tilt_exit_push: null}}
     no_push_rules:                                                # the paper's supervisor rules (psi_dot_l 1.5)
       controller_overrides: {supervisor: {psi_dot_direct: 1.5, tilt_push_margin: null, tilt_exit_rate: null}}
     neither:                                                      # recovery.yaml before both
       controller_overrides:
         tilt: {disturbance: null}
-        supervisor: {psi_dot_direct: 1.5, tilt_push_margin: null, tilt_exit_rate: null}
+        supervisor: {psi_dot_direct: 1.5, tilt_push_margin: null, tilt_exit_rate: null, tilt_exit_push: null}
   recovery_map:
     durations: [0.2, 0.5]                   # s
     directions: [behind]

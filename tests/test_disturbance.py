@@ -25,6 +25,8 @@ RECOVERY = ROOT / "configs/controllers/recovery.yaml"
 def _ctrl(**disturbance):
     data = read_yaml(RECOVERY)
     data["tilt"]["disturbance"] = disturbance or None
+    if not disturbance:  # tilt_exit_push reads the disturbance estimate
+        data["supervisor"]["tilt_exit_push"] = None
     return parse_controller(data)
 
 
@@ -135,12 +137,18 @@ def test_estimate_is_the_push_moment_on_the_reduced_plant(monkeypatch):
 
 def test_long_push_recovered_with_the_disturbance_and_not_without():
     """A 0.5 s push of 68 N from behind at 0.9 m (reduced plant): the recovery controller with its
-    disturbance estimate recovers; the same controller without it (tilt.disturbance null) falls."""
+    disturbance estimate recovers; the same controller without it (tilt.disturbance null, and so
+    supervisor.tilt_exit_push null, which reads it) falls."""
     ctrl = read_yaml(RECOVERY)
     assert ctrl["tilt"].get("disturbance") is not None
     with_it = run_scenario(parse_scenario(_push_scenario({}, 68.0, 0.5), RECOVERY), backend="reduced")
     without = run_scenario(
-        parse_scenario(_push_scenario({"tilt": {"disturbance": None}}, 68.0, 0.5), RECOVERY),
+        parse_scenario(
+            _push_scenario(
+                {"tilt": {"disturbance": None}, "supervisor": {"tilt_exit_push": None}}, 68.0, 0.5
+            ),
+            RECOVERY,
+        ),
         backend="reduced",
     )
     assert with_it.summary["outcome"] == "recovered"

@@ -28,6 +28,7 @@ def _ctrl(delay: int, model: str = "linear"):
     data["tilt"]["model"] = model
     if model != "linear":
         data["tilt"]["disturbance"] = None  # the disturbance observer is the linear tilt MPC's
+        data["supervisor"]["tilt_exit_push"] = None  # (it reads the observer's estimate)
         data["tilt"]["upper_body_acceleration_limit"] = None  # and so is this bound
     return parse_controller(data)
 
