@@ -426,6 +426,22 @@ class ReducedPlant:
             inertia_upper=full.inertia_upper if cfg.body_inertia else 0.0,
         )
 
+    def _tilt_dynamics(self, axis: str, d_edge: float, q, q_dot, q_dd, F, G):
+        """``(ψ̈, CoP, vertical contact force)`` tilting about ``axis`` (edge at ``d_edge`` m): the
+        two-mass :func:`tilt_dynamics_exact` for model 'ideal', else :func:`rigid_tilt_dynamics_exact`
+        with :meth:`rigid_body_parameters`."""
+        if self.config.model == "ideal":
+            return tilt_dynamics_exact(self._params, d_edge, q, q_dot, q_dd, F, G)
+        rigid = self.rigid_body_parameters(axis)
+        return rigid_tilt_dynamics_exact(self._params, d_edge, rigid, q, q_dot, q_dd, F, G)
+
+    def _tilt_body_points(self, axis: str, d_edge: float, qs):
+        """``(b, c, line foot, line direction)`` of the tilting body about ``axis`` for the coordinates
+        ``qs``: :func:`tilt_body_points` for model 'ideal', else :func:`rigid_tilt_body_points`."""
+        if self.config.model == "ideal":
+            return tilt_body_points(self._params, d_edge, qs)
+        return rigid_tilt_body_points(self._params, d_edge, self.rigid_body_parameters(axis), qs)
+
     # ------------------------------------------------------------------------------------------
     # CasADi functions (built once)
     # ------------------------------------------------------------------------------------------
@@ -526,13 +542,7 @@ class ReducedPlant:
                 # the pivot is the true edge of the wheel triangle (the polygon offset), not the config's
                 # rounded d: lift-off and pivot then use the same geometry
                 d_edge = float(poly.offsets[AXIS_NAMES.index(axis)])
-                if cfg.model == "ideal":
-                    psi_dd, cop, normal_force = tilt_dynamics_exact(P, d_edge, q, q_dot, q_dd, F, G)
-                else:
-                    rigid = self.rigid_body_parameters(axis)
-                    psi_dd, cop, normal_force = rigid_tilt_dynamics_exact(
-                        P, d_edge, rigid, q, q_dot, q_dd, F, G
-                    )
+                psi_dd, cop, normal_force = self._tilt_dynamics(axis, d_edge, q, q_dot, q_dd, F, G)
             rel = cop - b_bar
             cop_base = ca.vertcat(cy * rel[0] + sy * rel[1], -sy * rel[0] + cy * rel[1])
             excess = ca.mtimes(ca.DM(poly.normals), cop_base) - ca.DM(poly.offsets)
@@ -688,12 +698,8 @@ class ReducedPlant:
         its rate and the accelerations ``q_dd`` (b̄̈, ö, θ̈) and ψ̈."""
         geom = self.robot.axis(axis)
         d_edge = float(self.robot.support_polygon.offsets[AXIS_NAMES.index(axis)])
-        P = self._params
         qs, qds, qdds = ca.SX.sym("q", 6), ca.SX.sym("qd", 6), ca.SX.sym("qdd", 6)
-        if self.config.model == "ideal":
-            b_s, c_s, _, _ = tilt_body_points(P, d_edge, qs)
-        else:
-            b_s, c_s, _, _ = rigid_tilt_body_points(P, d_edge, self.rigid_body_parameters(axis), qs)
+        b_s, c_s, _, _ = self._tilt_body_points(axis, d_edge, qs)
         acc = ca.Function(
             "body_accelerations",
             [qs, qds, qdds],
@@ -739,12 +745,7 @@ class ReducedPlant:
         q = ca.vertcat(b_bar, offset, x[_YAW] + geom.normal_angle, x[_PSI])
         q_dot = ca.vertcat(x[_V], offset_dot, yaw_rate, x[_PSID])
         q_dd = ca.vertcat(w, offset_dd, 0)
-        if cfg.model == "ideal":
-            psi_dd, cop, normal_force = tilt_dynamics_exact(P, d_edge, q, q_dot, q_dd, F, G)
-        else:
-            psi_dd, cop, normal_force = rigid_tilt_dynamics_exact(
-                P, d_edge, self.rigid_body_parameters(axis), q, q_dot, q_dd, F, G
-            )
+        psi_dd, cop, normal_force = self._tilt_dynamics(axis, d_edge, q, q_dot, q_dd, F, G)
         a_b, a_c = self._body_accelerations(axis, x, offset, offset_dot, yaw_rate, q_dd, psi_dd)
         rows = P.m_b * a_b[0:2] + P.m_c * a_c[0:2] - wheel_force - F[0:2]
         b_dd = _solve_affine_2(rows, w)
@@ -805,14 +806,10 @@ class ReducedPlant:
             geom = self.robot.axis(axis)
             theta = yaw + geom.normal_angle
             d_edge = float(self.robot.support_polygon.offsets[AXIS_NAMES.index(axis)])
-            rigid = self.rigid_body_parameters(axis)
             normal3 = ca.vertcat(ca.cos(theta), ca.sin(theta), 0)
             tangent3 = ca.vertcat(-ca.sin(theta), ca.cos(theta), 0)
             qs, qds, qdds = ca.SX.sym("q", 6), ca.SX.sym("qd", 6), ca.SX.sym("qdd", 6)
-            if cfg.model == "ideal":
-                _, c_s, foot_s, dir_s = tilt_body_points(P, d_edge, qs)
-            else:
-                _, c_s, foot_s, dir_s = rigid_tilt_body_points(P, d_edge, rigid, qs)
+            _, c_s, foot_s, dir_s = self._tilt_body_points(axis, d_edge, qs)
             kinematics = ca.Function(
                 "upper_body_kinematics",
                 [qs, qds, qdds],
@@ -852,12 +849,7 @@ class ReducedPlant:
                 line = kinematics(q, q_dot, ca.DM.zeros(6))[3]
                 # the yield's L̇ as the equivalent couple of pushes on the body line: ∂ × ΔG = −L̇
                 g_total = G - ca.cross(l_dot, line)
-                if cfg.model == "ideal":
-                    psi_dd, cop, normal_force = tilt_dynamics_exact(P, d_edge, q, q_dot, q_dd, F, g_total)
-                else:
-                    psi_dd, cop, normal_force = rigid_tilt_dynamics_exact(
-                        P, d_edge, rigid, q, q_dot, q_dd, F, g_total
-                    )
+                psi_dd, cop, normal_force = self._tilt_dynamics(axis, d_edge, q, q_dot, q_dd, F, g_total)
                 c, c_acc, foot, line = kinematics(q, q_dot, ca.vertcat(q_dd, psi_dd))
                 if wheel_force is not None:
                     a_b = self._body_accelerations(axis, x, off, off_dot, yaw_rate, q_dd, psi_dd)[0]

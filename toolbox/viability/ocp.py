@@ -199,6 +199,16 @@ def rk4(
     return ca.Function(f"rk4_{steps}", [x, u, h], [xk])
 
 
+def rigid_parameters(
+    robot: Robot, axis: str, model: str, rigid: RigidBodyParameters | None = None
+) -> RigidBodyParameters | None:
+    """The rigid-body parameters a problem of ``model`` about ``axis`` uses: for 'rigid', ``rigid`` or,
+    if None, :func:`rigid_body_parameters` (the link table's); for the other models None."""
+    if model != "rigid":
+        return None
+    return rigid_body_parameters(robot, axis) if rigid is None else rigid
+
+
 def simulate(
     robot: Robot,
     axis: str,
@@ -213,8 +223,7 @@ def simulate(
     """States (N + 1, 8) at the nodes from ``x0`` (8,) under piecewise-constant ``jerks`` (N, 2), each
     held for ``h`` s, integrated by RK4 with ``steps`` sub-steps per interval (open loop). With
     ``model='rigid'`` and no ``rigid``, the parameters of :func:`rigid_body_parameters`."""
-    if model == "rigid" and rigid is None:
-        rigid = rigid_body_parameters(robot, axis)
+    rigid = rigid_parameters(robot, axis, model, rigid)
     F = rk4(robot.params, robot.axis(axis).d, model, int(steps), rigid)
     jerks = np.asarray(jerks, float).reshape(-1, 2)
     N = jerks.shape[0]
@@ -462,10 +471,9 @@ def max_recoverable_rate(
         raise ConfigError(
             f"touchdown_time_bounds must satisfy 0 < min <= max <= 60 s, got {touchdown_time_bounds}"
         )
-    if model == "rigid" and rigid is None:
-        rigid = rigid_body_parameters(robot, axis)
-    elif model != "rigid" and rigid is not None:
+    if model != "rigid" and rigid is not None:
         raise ConfigError(f"rigid applies to model 'rigid' only, got model {model!r}")
+    rigid = rigid_parameters(robot, axis, model, rigid)
     if rigid is not None and not isinstance(rigid, RigidBodyParameters):
         raise ConfigError(f"rigid must be a RigidBodyParameters, got {type(rigid).__name__}")
     N = intervals

@@ -67,7 +67,7 @@ import numpy as np
 from toolbox.exceptions import ConfigError
 from toolbox.model.config import AXIS_NAMES
 from toolbox.model.equations import TwoMassParameters, cop_general_with_push, tilt_dynamics_exact
-from toolbox.model.rigid_tilt import RigidBodyParameters, rigid_body_parameters, rigid_tilt_dynamics_exact
+from toolbox.model.rigid_tilt import RigidBodyParameters, rigid_tilt_dynamics_exact
 from toolbox.model.robot import Robot
 from toolbox.viability.limits import ViabilityLimits
 from toolbox.viability.ocp import (
@@ -83,6 +83,7 @@ from toolbox.viability.ocp import (
     U_SCALE,
     actuation_bounds,
     max_recoverable_rate,
+    rigid_parameters,
 )
 
 PROFILES: tuple[str, ...] = ("constant", "ramp", "half_sine")
@@ -546,12 +547,9 @@ def replay(
     under the push ``force`` (N; default the optimum's F_lim). The phase sequence is the optimum's, so
     this certifies the discretisation, not the lift-off logic (the reduced-plant replay does that).
     The tilt model is the result's (``result.model``; 'rigid': ``rigid``, default
-    :func:`rigid_body_parameters`)."""
+    :func:`~toolbox.model.rigid_tilt.rigid_body_parameters`)."""
     P, d = robot.params, robot.axis(axis).d
-    if result.model == "rigid" and rigid is None:
-        rigid = rigid_body_parameters(robot, axis)
-    if result.model != "rigid":
-        rigid = None
+    rigid = rigid_parameters(robot, axis, result.model, rigid)
     tr = result.trajectory
     F = result.force_max if force is None else float(force)
     t = np.asarray(tr["t"], float)
@@ -613,8 +611,8 @@ def push_limit(
         warm_start: a solved push limit of the same push shape and interval counts (e.g. the same push
             from standing) whose solution, its base motion shifted to ``base_velocity``, is one more
             start (``force_scale`` None in ``starts``).
-        rigid: with ``model='rigid'``, its parameters (default: :func:`rigid_body_parameters` of the
-            robot's link table); ignored otherwise.
+        rigid: with ``model='rigid'``, its parameters (default: the robot's link table's, see
+            :func:`~toolbox.viability.ocp.rigid_parameters`); ignored otherwise.
 
     Returns:
         :class:`PushLimitResult`; a solver failure is ``status='failed'``, never an exception. Bad
@@ -642,10 +640,7 @@ def push_limit(
     d = robot.axis(axis).d
     e_back = back_extent(robot, axis)
     P = robot.params
-    if model == "rigid" and rigid is None:
-        rigid = rigid_body_parameters(robot, axis)
-    if model != "rigid":
-        rigid = None
+    rigid = rigid_parameters(robot, axis, model, rigid)
     prob = _push_problem(P, d, e_back, profile, N0, N1, N2, rigid)
     nx = prob.nx
     x0 = np.array([0.0, 0.0, 0.0, base_velocity, 0.0, 0.0, 0.0, 0.0])
